@@ -1,0 +1,26 @@
+//! # appl-sim
+//!
+//! A fast 2-D simulator of the ClearPath Jackal in BARN worlds, with Gymnasium semantics:
+//! [`Sim::reset`] → [`Observation`], [`Sim::step`] → [`Step`] (observation + [`Status`]).
+//!
+//! - [`jackal`]: footprint (URDF chassis + wheels) and `diff_drive_controller` velocity tracking;
+//! - [`laser`]: the 720-beam, 270° laser, exact ray–cylinder ranges;
+//! - [`env`]: the episode loop, collisions, noise, BARN's clock and goal test;
+//! - [`episode`]: outcomes and the BARN score.
+//!
+//! Every run is a deterministic function of `(world, SimConfig, seed)`.
+
+pub mod env;
+pub mod episode;
+pub mod jackal;
+pub mod laser;
+
+pub use env::{ActuationNoise, ConfigError, Observation, Sim, SimConfig, Status, Step};
+pub use episode::{EpisodeRecord, barn_score};
+pub use jackal::{Footprint, JackalConfig, Twist};
+pub use laser::{Laser, LaserConfig, Scan};
+pub mod follow;
+pub mod trace;
+
+pub use follow::{FollowConfig, PathFollower};
+pub use trace::{Trace, TraceSample};

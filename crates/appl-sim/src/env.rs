@@ -5,9 +5,8 @@ use crate::episode::EpisodeRecord;
 use crate::jackal::{Footprint, JackalConfig, Twist, integrate, limit};
 use crate::laser::{Laser, LaserConfig, Scan};
 use appl_world::barn::Protocol;
-use appl_world::seed::{label, stream};
+use appl_world::seed::{StreamRng, label, stream};
 use appl_world::{CircleIndex, Pose2, World};
-use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
@@ -203,8 +202,8 @@ pub struct Sim {
     command: Twist,
     command_substep: u64,
     slip: [f64; 2],
-    drive_rng: ChaCha8Rng,
-    laser_rng: ChaCha8Rng,
+    drive_rng: StreamRng,
+    laser_rng: StreamRng,
     motion_start_substep: Option<u64>,
     odometer: f64,
     status: Status,

@@ -137,7 +137,7 @@ impl Footprint {
 
     /// True when the footprint at `pose` touches or overlaps any indexed circle.
     pub fn collides(&self, pose: &Pose2, index: &appl_world::CircleIndex) -> bool {
-        let r = self.circumscribed + 0.2; // margin covers the largest circle radius of BARN worlds
+        let r = self.circumscribed;
         let query = Aabb { min_x: pose.x - r, min_y: pose.y - r, max_x: pose.x + r, max_y: pose.y + r };
         index.any_near(query, |c| {
             let reach = self.circumscribed + c.r;

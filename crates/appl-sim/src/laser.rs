@@ -1,6 +1,6 @@
 //! The 2-D laser of the BARN Jackal: exact ray–cylinder ranges through the world's spatial index.
 
-use appl_world::{CircleIndex, Pose2};
+use appl_world::{CircleIndex, Fan, Pose2};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
@@ -69,19 +69,19 @@ pub struct Scan {
 #[derive(Clone, Debug)]
 pub struct Laser {
     config: LaserConfig,
-    /// (cos, sin) of each beam angle in the laser frame.
-    beam_dirs: Vec<[f64; 2]>,
+    fan: Fan,
+    scratch: std::cell::RefCell<Vec<f64>>,
 }
 
 impl Laser {
     pub fn new(config: LaserConfig) -> Self {
-        let beam_dirs = (0..config.beams)
-            .map(|i| {
-                let (s, c) = config.beam_angle(i).sin_cos();
-                [c, s]
-            })
-            .collect();
-        Self { config, beam_dirs }
+        let increment = if config.beams > 1 {
+            (config.max_angle - config.min_angle) / (config.beams - 1) as f64
+        } else {
+            0.0
+        };
+        let fan = Fan::new(config.min_angle, increment, config.beams);
+        Self { config, fan, scratch: Default::default() }
     }
 
     pub fn config(&self) -> &LaserConfig {
@@ -90,17 +90,10 @@ impl Laser {
 
     /// Exact noiseless ranges for a laser whose own pose is `laser_pose`, written into `out`.
     pub fn cast_into(&self, index: &CircleIndex, laser_pose: &Pose2, out: &mut Vec<f32>) {
+        let mut ranges = self.scratch.borrow_mut();
+        index.cast_fan(&self.fan, laser_pose, self.config.range_min, self.config.range_max, &mut ranges);
         out.clear();
-        let (s, c) = laser_pose.yaw.sin_cos();
-        let o = [laser_pose.x, laser_pose.y];
-        let (t_min, t_max) = (self.config.range_min, self.config.range_max);
-        out.extend(self.beam_dirs.iter().map(|b| {
-            let d = [c * b[0] - s * b[1], s * b[0] + c * b[1]];
-            match index.raycast(o, d, t_min, t_max) {
-                Some(t) => t as f32,
-                None => f32::INFINITY,
-            }
-        }));
+        out.extend(ranges.iter().map(|&t| t as f32));
     }
 
     /// A scan with Gaussian noise from `rng` (none when `noise_stddev` is 0), clamped to the range

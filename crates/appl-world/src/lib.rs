@@ -25,5 +25,5 @@ pub mod world;
 
 pub use geometry::{Aabb, Circle, Pose2};
 pub use grid::{Cell, Grid};
-pub use index::CircleIndex;
+pub use index::{CircleIndex, Fan};
 pub use world::World;

@@ -98,6 +98,20 @@ pub fn write_grid(grid: &Grid) -> Vec<u8> {
     out
 }
 
+/// Writes a path as an `int64` `(n, 2)` `.npy`, BARN's path-file format.
+pub fn write_path(path: &[Cell]) -> Vec<u8> {
+    let mut out = Vec::new();
+    let mut writer = npyz::WriteOptions::<i64>::new()
+        .default_dtype()
+        .shape(&[path.len() as u64, 2])
+        .writer(&mut out)
+        .begin_nd()
+        .expect("writing to memory cannot fail");
+    writer.extend(path.iter().flat_map(|&(r, c)| [r as i64, c as i64])).expect("writing to memory cannot fail");
+    writer.finish().expect("writing to memory cannot fail");
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -114,6 +128,12 @@ mod tests {
         assert!(matches!(read_grid(b"garbage"), Err(NpyError::Format(_))));
         let truncated = &bytes[..bytes.len() - 3];
         assert!(read_grid(truncated).is_err());
+    }
+
+    #[test]
+    fn written_paths_read_back_identically() {
+        let path = read_path(crate::barn::path_bytes(7), 30, 30).unwrap();
+        assert_eq!(read_path(&write_path(&path), 30, 30).unwrap(), path);
     }
 
     #[test]

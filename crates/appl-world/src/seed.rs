@@ -5,7 +5,9 @@
 //! component's numbers.
 
 use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+/// The generator behind every stream: xoshiro256++ (fast, well tested, and its output is fixed by
+/// its published algorithm, so streams stay the same across crate versions).
+pub type StreamRng = rand_xoshiro::Xoshiro256PlusPlus;
 
 /// SplitMix64 finaliser: a bijective 64-bit mix.
 pub const fn mix64(mut z: u64) -> u64 {
@@ -34,9 +36,9 @@ pub const fn label(s: &str) -> u64 {
     h
 }
 
-/// A ChaCha8 stream for `(seed, path…)`.
-pub fn stream(seed: u64, path: &[u64]) -> ChaCha8Rng {
-    ChaCha8Rng::seed_from_u64(derive(seed, path))
+/// The stream for `(seed, path…)`.
+pub fn stream(seed: u64, path: &[u64]) -> StreamRng {
+    StreamRng::seed_from_u64(derive(seed, path))
 }
 
 #[cfg(test)]

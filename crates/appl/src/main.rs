@@ -1,1 +1,53 @@
-fn main() {}
+//! `appl`: the command line. Thin wiring over the library crates; all I/O lives here.
+
+mod bench;
+mod commands;
+mod files;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+/// appl: adaptive planner parameter learning from evaluative feedback, on a fast BARN Jackal
+/// simulator. Without a subcommand it runs the main job on built-in defaults (`appl simulate`).
+#[derive(Parser)]
+#[command(name = "appl", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Drive the Jackal through a world with the reference path follower, draw it, print the outcome.
+    Simulate(commands::SimulateArgs),
+    /// Inspect and export worlds.
+    #[command(subcommand)]
+    Worlds(commands::WorldsCommand),
+    /// Print one laser scan taken from a given laser pose.
+    Scan(commands::ScanArgs),
+    /// Draw a world (and a driven trace) as PNG or SVG.
+    Render(commands::RenderArgs),
+    /// Measure the simulator's hot paths (single-threaded, release build).
+    Bench(bench::BenchArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => commands::simulate(&commands::SimulateArgs::default_job()),
+        Some(Command::Simulate(args)) => commands::simulate(&args),
+        Some(Command::Worlds(cmd)) => commands::worlds(cmd),
+        Some(Command::Scan(args)) => commands::scan(&args),
+        Some(Command::Render(args)) => commands::render(&args),
+        Some(Command::Bench(args)) => bench::run(&args),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+/// Where the default job writes.
+fn default_results_dir() -> PathBuf {
+    PathBuf::from("appl-results")
+}

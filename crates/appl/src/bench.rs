@@ -1,0 +1,115 @@
+//! `appl bench`: timings of the simulator's hot paths, single-threaded.
+
+use anyhow::Result;
+use appl_sim::{FollowConfig, PathFollower, Sim, SimConfig};
+use appl_world::Pose2;
+use appl_world::spec::WorldSpec;
+use clap::Args;
+use std::time::Instant;
+
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Worlds to measure on.
+    #[arg(long, default_value = "barn:test")]
+    pub worlds: String,
+    /// Repeat each measurement this many times and report the fastest (least disturbed) pass.
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(serde::Serialize)]
+struct Report {
+    worlds: usize,
+    /// Mean cost of one noiseless 720-beam scan at poses along each world's BARN path, µs.
+    scan_us: f64,
+    scans_timed: usize,
+    /// Mean cost of one `Sim::step` (one 50 ms control period: physics substeps, collision checks,
+    /// one scan), µs, over whole path-follower episodes with default noise.
+    sim_step_us: f64,
+    sim_steps_timed: usize,
+    /// Simulated seconds per wall second of the simulator alone.
+    sim_realtime_factor: f64,
+    build_profile: &'static str,
+}
+
+pub fn run(args: &BenchArgs) -> Result<()> {
+    anyhow::ensure!(args.repeats >= 1, "--repeats must be at least 1");
+    let spec: WorldSpec = args.worlds.parse()?;
+    let worlds = spec.load()?;
+    let laser = appl_sim::Laser::new(SimConfig::noiseless().laser);
+
+    // Scans along each world's path, heading along the path.
+    let mut cases = Vec::new();
+    for w in &worlds {
+        let index = w.index();
+        let pts = w.path_points();
+        let poses: Vec<Pose2> = pts
+            .windows(2)
+            .map(|p| Pose2::new(p[0][0], p[0][1], (p[1][1] - p[0][1]).atan2(p[1][0] - p[0][0])))
+            .collect();
+        cases.push((index, poses));
+    }
+    let mut ranges = Vec::with_capacity(720);
+    let mut scan_best = f64::INFINITY;
+    let mut scans = 0;
+    for _ in 0..args.repeats {
+        scans = 0;
+        let t0 = Instant::now();
+        for (index, poses) in &cases {
+            for p in poses {
+                laser.cast_into(index, p, &mut ranges);
+                std::hint::black_box(&ranges);
+                scans += 1;
+            }
+        }
+        scan_best = scan_best.min(t0.elapsed().as_secs_f64() * 1e6 / scans as f64);
+    }
+
+    let mut step_best = f64::INFINITY;
+    let mut steps = 0;
+    let mut sim_seconds = 0.0;
+    let mut sim = Sim::new(SimConfig::default())?;
+    for _ in 0..args.repeats {
+        steps = 0;
+        sim_seconds = 0.0;
+        let mut wall = 0.0;
+        for (k, w) in worlds.iter().enumerate() {
+            let mut obs = sim.reset(w, k as u64);
+            let mut follower = PathFollower::new(w, FollowConfig::default(), &sim.config().laser);
+            while !sim.status().is_done() {
+                let cmd = follower.command(&obs);
+                let t0 = Instant::now();
+                let step = sim.step(cmd);
+                wall += t0.elapsed().as_secs_f64();
+                obs = step.observation;
+                steps += 1;
+            }
+            sim_seconds += sim.time();
+        }
+        step_best = step_best.min(wall * 1e6 / steps as f64);
+    }
+    let report = Report {
+        worlds: worlds.len(),
+        scan_us: scan_best,
+        scans_timed: scans,
+        sim_step_us: step_best,
+        sim_steps_timed: steps,
+        sim_realtime_factor: sim_seconds / (step_best * 1e-6 * steps as f64),
+        build_profile: if cfg!(debug_assertions) { "debug" } else { "release" },
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("worlds                {}", report.worlds);
+        println!("720-beam scan         {:.2} µs  ({} scans)", report.scan_us, report.scans_timed);
+        println!("simulator step (50 ms) {:.2} µs  ({} steps)", report.sim_step_us, report.sim_steps_timed);
+        println!("simulator alone       {:.0}× real time", report.sim_realtime_factor);
+        if cfg!(debug_assertions) {
+            println!("(debug build: use `cargo run --release -- bench` for real figures)");
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,339 @@
+//! The subcommands' argument types and bodies.
+
+use crate::files::{with_atomic, write_atomic};
+use anyhow::{Context, Result, bail};
+use appl_render::{Scene, render_to_file};
+use appl_sim::{FollowConfig, PathFollower, Sim, SimConfig, Trace, TraceSample};
+use appl_world::metrics::DifficultyMetrics;
+use appl_world::spec::WorldSpec;
+use appl_world::{Pose2, World};
+use clap::{Args, Subcommand, ValueEnum};
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Switch {
+    On,
+    Off,
+}
+
+/// Sensor and actuation noise: on (the defaults documented in `SimConfig`) or off.
+pub fn sim_config(noise: Switch) -> SimConfig {
+    match noise {
+        Switch::On => SimConfig::default(),
+        Switch::Off => SimConfig::noiseless(),
+    }
+}
+
+fn parse_worlds(spec: &str) -> Result<Vec<World>> {
+    let spec: WorldSpec = spec.parse()?;
+    Ok(spec.load()?)
+}
+
+fn parse_one_world(spec: &str) -> Result<World> {
+    let mut worlds = parse_worlds(spec)?;
+    if worlds.len() != 1 {
+        bail!("`{spec}` names {} worlds; this command takes exactly one", worlds.len());
+    }
+    Ok(worlds.remove(0))
+}
+
+#[derive(Args)]
+pub struct SimulateArgs {
+    /// World spec: barn:N, ca:SEED, or a .npy/.json file (one world).
+    #[arg(long, default_value = "barn:0")]
+    pub world: String,
+    /// Seed of the run's noise streams.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Laser and actuation noise.
+    #[arg(long, value_enum, default_value = "on")]
+    pub noise: Switch,
+    /// Cruise speed of the reference path follower, m/s.
+    #[arg(long, default_value_t = 0.5)]
+    pub speed: f64,
+    /// Drawing of the drive (.png or .svg).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Trajectory file (JSON) for `appl render --trace`.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Print the episode record as one JSON line instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl SimulateArgs {
+    /// The built-in main job: barn:0 with default noise, drawing and trace in `appl-results/`.
+    pub fn default_job() -> Self {
+        let dir = crate::default_results_dir();
+        Self {
+            world: "barn:0".into(),
+            seed: 0,
+            noise: Switch::On,
+            speed: 0.5,
+            out: Some(dir.join("simulate-barn-0.png")),
+            trace: Some(dir.join("simulate-barn-0.trace.json")),
+            json: false,
+        }
+    }
+}
+
+/// Runs one episode with the reference path follower; returns its trace.
+pub fn drive_follower(world: &World, cfg: SimConfig, seed: u64, speed: f64) -> Result<Trace> {
+    if !(speed.is_finite() && speed > 0.0 && speed <= 2.0) {
+        bail!("--speed is {speed}, expected a number in (0, 2] m/s");
+    }
+    let mut sim = Sim::new(cfg)?;
+    let mut obs = sim.reset(world, seed);
+    let follow = FollowConfig { speed, ..FollowConfig::default() };
+    let mut follower = PathFollower::new(world, follow, &sim.config().laser);
+    let mut trace = Trace { world: world.name.clone(), seed, method: "path-follower".into(), ..Trace::default() };
+    trace.samples.push(TraceSample::from_observation(&obs, None));
+    while !sim.status().is_done() {
+        let step = sim.step(follower.command(&obs));
+        obs = step.observation;
+        trace.samples.push(TraceSample::from_observation(&obs, None));
+    }
+    trace.record = Some(sim.record());
+    Ok(trace)
+}
+
+pub fn simulate(args: &SimulateArgs) -> Result<()> {
+    let world = parse_one_world(&args.world)?;
+    let trace = drive_follower(&world, sim_config(args.noise), args.seed, args.speed)?;
+    let record = trace.record.clone().expect("finished episode");
+    if let Some(path) = &args.trace {
+        write_atomic(path, &serde_json::to_vec(&trace)?)?;
+    }
+    if let Some(out) = &args.out {
+        draw(&world, Some(&trace), out)?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&record)?);
+    } else {
+        let outcome = if record.success {
+            "reached the goal"
+        } else if record.collided {
+            "collided"
+        } else {
+            "timed out"
+        };
+        println!(
+            "{}: the Jackal {outcome} after {:.2} s (BARN clock), driving {:.2} m; BARN score {:.4} (OT {:.2} s)",
+            record.world, record.time_s, record.path_length_m, record.nav_metric, record.optimal_time_s
+        );
+        if let Some(out) = &args.out {
+            println!("drawing: {}", out.display());
+        }
+        if let Some(path) = &args.trace {
+            println!("trace:   {}", path.display());
+        }
+    }
+    Ok(())
+}
+
+fn draw(world: &World, trace: Option<&Trace>, out: &Path) -> Result<()> {
+    let m = DifficultyMetrics::of_world(&world.grid, &world.path);
+    let subtitle = format!(
+        "difficulty (cells): closest obstacle {:.2} · visibility {:.2} · dispersion {:.2} · characteristic dimension {:.2} · tortuosity {:.3}",
+        m.distance_to_closest_obstacle, m.average_visibility, m.dispersion, m.characteristic_dimension, m.tortuosity
+    );
+    let scene = Scene { world, trace, subtitle: Some(subtitle) };
+    with_atomic(out, |tmp| render_to_file(&scene, tmp).map_err(Into::into))
+}
+
+#[derive(Subcommand)]
+pub enum WorldsCommand {
+    /// Print BARN's five difficulty metrics for each world.
+    Stats {
+        /// World spec(s), e.g. barn:test or ca:0..10.
+        worlds: String,
+        /// One JSON object per line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write each world's grid and path as BARN-format .npy files (grid_<k>.npy, path_<k>.npy).
+    Export {
+        worlds: String,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(serde::Serialize)]
+struct WorldStats<'a> {
+    world: &'a str,
+    cylinders: usize,
+    occupied_fraction: f64,
+    #[serde(flatten)]
+    metrics: DifficultyMetrics,
+}
+
+pub fn worlds(cmd: WorldsCommand) -> Result<()> {
+    match cmd {
+        WorldsCommand::Stats { worlds, json } => {
+            let spec: WorldSpec = worlds.parse()?;
+            if !json {
+                println!(
+                    "{:<16} {:>9} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10}",
+                    "world", "cylinders", "fill", "closest", "visibility", "dispersion", "char.dim", "tortuosity"
+                );
+            }
+            for source in &spec.sources {
+                let w = source.load()?;
+                let stats = WorldStats {
+                    world: &w.name,
+                    cylinders: w.obstacles.len(),
+                    occupied_fraction: w.grid.occupied_fraction(),
+                    metrics: DifficultyMetrics::of_world(&w.grid, &w.path),
+                };
+                if json {
+                    println!("{}", serde_json::to_string(&stats)?);
+                } else {
+                    let m = &stats.metrics;
+                    println!(
+                        "{:<16} {:>9} {:>8.3} {:>10.3} {:>10.3} {:>10.3} {:>10.3} {:>10.3}",
+                        stats.world,
+                        stats.cylinders,
+                        stats.occupied_fraction,
+                        m.distance_to_closest_obstacle,
+                        m.average_visibility,
+                        m.dispersion,
+                        m.characteristic_dimension,
+                        m.tortuosity
+                    );
+                }
+            }
+            Ok(())
+        }
+        WorldsCommand::Export { worlds, out } => {
+            let spec: WorldSpec = worlds.parse()?;
+            for (k, source) in spec.sources.iter().enumerate() {
+                let w = source.load()?;
+                write_atomic(&out.join(format!("grid_{k}.npy")), &appl_world::npy::write_grid(&w.grid))?;
+                write_atomic(&out.join(format!("path_{k}.npy")), &appl_world::npy::write_path(&w.path))?;
+                println!("{} -> {}", w.name, out.join(format!("grid_{k}.npy")).display());
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Parses `X,Y,YAW` (metres, metres, radians), all finite.
+fn parse_pose(s: &str) -> Result<Pose2, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!("`{s}` is not X,Y,YAW (three comma-separated numbers)"));
+    }
+    let mut v = [0.0; 3];
+    for (k, (name, part)) in ["X", "Y", "YAW"].iter().zip(&parts).enumerate() {
+        v[k] = part.parse::<f64>().map_err(|_| format!("{name} = `{part}` is not a number"))?;
+        if !v[k].is_finite() {
+            return Err(format!("{name} = `{part}` is not a finite number"));
+        }
+    }
+    Ok(Pose2::new(v[0], v[1], v[2]))
+}
+
+#[derive(Args)]
+pub struct ScanArgs {
+    /// One world: barn:N, ca:SEED or a file.
+    #[arg(long)]
+    pub world: String,
+    /// The laser's own pose X,Y,YAW in the world frame (m, m, rad).
+    #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
+    pub pose: Pose2,
+    /// Range noise.
+    #[arg(long, value_enum, default_value = "off")]
+    pub noise: Switch,
+    /// Seed for the range noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print JSON: {"angles": […], "ranges": […]} with null where nothing is hit within range.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn scan(args: &ScanArgs) -> Result<()> {
+    let world = parse_one_world(&args.world)?;
+    let cfg = sim_config(args.noise).laser;
+    let laser = appl_sim::Laser::new(cfg.clone());
+    let mut rng = appl_world::seed::stream(args.seed, &[appl_world::seed::label("scan")]);
+    let scan = laser.scan(&world.index(), &args.pose, 0.0, &mut rng);
+    let ranges: Vec<Option<f32>> = scan.ranges.iter().map(|r| r.is_finite().then_some(*r)).collect();
+    if args.json {
+        let angles: Vec<f64> = (0..cfg.beams).map(|i| cfg.beam_angle(i)).collect();
+        let out = serde_json::json!({
+            "world": world.name,
+            "pose": { "x": args.pose.x, "y": args.pose.y, "yaw": args.pose.yaw },
+            "angle_min": cfg.min_angle,
+            "angle_max": cfg.max_angle,
+            "range_min": cfg.range_min,
+            "range_max": cfg.range_max,
+            "angles": angles,
+            "ranges": ranges,
+        });
+        println!("{out}");
+    } else {
+        let hits: Vec<f32> = scan.ranges.iter().copied().filter(|r| r.is_finite()).collect();
+        let min = hits.iter().copied().fold(f32::INFINITY, f32::min);
+        println!(
+            "{} beams, {} returns, nearest {:.3} m (use --json for all ranges)",
+            ranges.len(),
+            hits.len(),
+            min
+        );
+    }
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct RenderArgs {
+    /// One world: barn:N, ca:SEED or a file.
+    #[arg(long)]
+    pub world: String,
+    /// A trace written by `appl simulate --trace` (later: `appl run --trace`).
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Output file, .png or .svg.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn render(args: &RenderArgs) -> Result<()> {
+    let world = parse_one_world(&args.world)?;
+    let trace = match &args.trace {
+        Some(path) => {
+            let bytes = std::fs::read(path).with_context(|| format!("cannot read trace {}", path.display()))?;
+            let trace: Trace = serde_json::from_slice(&bytes)
+                .with_context(|| format!("trace {} is not a valid trace file", path.display()))?;
+            if trace.samples.iter().any(|s| !(s.x.is_finite() && s.y.is_finite() && s.yaw.is_finite())) {
+                bail!("trace {}: a sample has a non-finite pose", path.display());
+            }
+            Some(trace)
+        }
+        None => None,
+    };
+    match args.out.extension().and_then(|e| e.to_str()) {
+        Some("png" | "svg") => {}
+        _ => bail!("--out {}: use a .png or .svg file name", args.out.display()),
+    }
+    draw(&world, trace.as_ref(), &args.out)?;
+    println!("{}", args.out.display());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pose_parsing_names_the_bad_component() {
+        assert_eq!(parse_pose("1,-2.5,0.3").unwrap(), Pose2::new(1.0, -2.5, 0.3));
+        assert!(parse_pose("1,2").unwrap_err().contains("X,Y,YAW"));
+        assert!(parse_pose("1,nan,0").unwrap_err().contains("Y = `nan` is not a finite"));
+        assert!(parse_pose("1,2,inf").unwrap_err().contains("YAW"));
+        assert!(parse_pose("a,2,0").unwrap_err().contains("X = `a`"));
+    }
+}

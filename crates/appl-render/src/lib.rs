@@ -77,6 +77,9 @@ pub fn render_svg(scene: &Scene) -> Result<String, RenderError> {
     Ok(svg)
 }
 
+/// A point in chart coordinates.
+type Point = (f64, f64);
+
 /// World (x, y) → chart (u, w) = (y, −x): +y to the right, +x down.
 fn view(x: f64, y: f64) -> (f64, f64) {
     (y, -x)
@@ -139,20 +142,33 @@ where
             rec.time_s, rec.path_length_m, rec.nav_metric
         );
     }
+    let area = root.titled(&title, ("sans-serif", 24)).map_err(draw_err)?;
+    let (plot_area, footer) = area.split_vertically(area.dim_in_pixel().1 as i32 - 28);
+    // Equal scale on both axes: fix the travel axis, size the other from the pixels available.
     let (u0, u1) = (-0.5, 14.5);
-    let (w0, w1) = (-0.6, 4.9);
-    let mut chart = ChartBuilder::on(root)
-        .caption(title, ("sans-serif", 24))
-        .margin(14)
-        .x_label_area_size(40)
-        .y_label_area_size(56)
-        .build_cartesian_2d(u0..u1, w0..w1)
-        .map_err(draw_err)?;
+    let build = |w0: f64, w1: f64| {
+        ChartBuilder::on(&plot_area)
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(56)
+            .build_cartesian_2d(u0..u1, w0..w1)
+            .map_err(draw_err)
+    };
+    let (pw, ph) = build(-0.6, 4.9)?.plotting_area().dim_in_pixel();
+    let w_span = (u1 - u0) * ph as f64 / pw.max(1) as f64;
+    let w_mid = 2.2; // the middle of the field, x = −2.25
+    let mut chart = build(w_mid - w_span / 2.0, w_mid + w_span / 2.0)?;
     chart
         .configure_mesh()
         .x_desc("world y (m)")
         .y_desc("world x (m)")
-        .y_label_formatter(&|w| format!("{:.0}", -w))
+        .x_labels(16)
+        .y_labels(8)
+        .x_label_formatter(&|u| format!("{u:.0}"))
+        .y_label_formatter(&|w| {
+            let x = -w;
+            if x.abs() < 1e-9 { "0".to_string() } else { format!("{x:.0}") }
+        })
         .light_line_style(RGBColor(240, 240, 240))
         .label_style(("sans-serif", 15))
         .draw()
@@ -175,9 +191,12 @@ where
         .map_err(draw_err)?;
     // Cylinders.
     chart
-        .draw_series(world.obstacles.iter().map(|c| {
-            Polygon::new(circle_polygon(c.x, c.y, c.r, 16), RGBColor(60, 60, 60).filled())
-        }))
+        .draw_series(
+            world
+                .obstacles
+                .iter()
+                .map(|c| Polygon::new(circle_polygon(c.x, c.y, c.r, 16), RGBColor(60, 60, 60).filled())),
+        )
         .map_err(draw_err)?;
     // BARN path.
     let path: Vec<(f64, f64)> = world.path_points().iter().map(|p| view(p[0], p[1])).collect();
@@ -192,14 +211,17 @@ where
     let chassis = [[hx, hy], [hx, -hy], [-hx, -hy], [-hx, hy]];
     let start = world.protocol.start;
     chart
-        .draw_series(std::iter::once(Polygon::new(polygon_of_pose(&start, &chassis), RGBColor(44, 160, 44).mix(0.6).filled())))
+        .draw_series(std::iter::once(Polygon::new(
+            polygon_of_pose(&start, &chassis),
+            RGBColor(44, 160, 44).mix(0.6).filled(),
+        )))
         .map_err(draw_err)?
         .label("start")
         .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], RGBColor(44, 160, 44).filled()));
 
     if let Some(trace) = scene.trace {
         // Consecutive samples with the same parameter set form one coloured run.
-        let mut runs: Vec<(Option<String>, Vec<(f64, f64)>)> = Vec::new();
+        let mut runs: Vec<(Option<String>, Vec<Point>)> = Vec::new();
         for s in &trace.samples {
             let p = view(s.x, s.y);
             match runs.last_mut() {
@@ -240,8 +262,7 @@ where
         .draw()
         .map_err(draw_err)?;
     if let Some(sub) = &scene.subtitle {
-        root.draw(&Text::new(sub.clone(), (80, SIZE.1 as i32 - 22), ("sans-serif", 15).into_font()))
-            .map_err(draw_err)?;
+        footer.draw(&Text::new(sub.clone(), (70, 4), ("sans-serif", 15).into_font())).map_err(draw_err)?;
     }
     Ok(())
 }

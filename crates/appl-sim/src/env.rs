@@ -117,7 +117,11 @@ impl SimConfig {
             return Err(ConfigError::new("control_period", self.control_period, "a whole multiple of physics_dt"));
         }
         if whole_multiple(1.0 / l.rate_hz, self.physics_dt).is_none() {
-            return Err(ConfigError::new("laser.rate_hz", l.rate_hz, "a period that is a whole multiple of physics_dt"));
+            return Err(ConfigError::new(
+                "laser.rate_hz",
+                l.rate_hz,
+                "a period that is a whole multiple of physics_dt",
+            ));
         }
         Ok(())
     }
@@ -287,11 +291,8 @@ impl Sim {
         self.slip = [n.linear_rel_stddev * z0, n.angular_rel_stddev * z1];
         self.motion_start_substep = None;
         self.odometer = 0.0;
-        self.status = if self.footprint.collides(&self.pose, &self.index) {
-            Status::Collision
-        } else {
-            Status::Running
-        };
+        self.status =
+            if self.footprint.collides(&self.pose, &self.index) { Status::Collision } else { Status::Running };
         self.take_scan(self.pose);
         self.observation()
     }
@@ -325,7 +326,8 @@ impl Sim {
         let timeout_substeps = (robot.cmd_vel_timeout / dt).round() as u64;
         let mut scan_pose = None;
         for _ in 0..self.substeps_per_step {
-            let target = if self.substep - self.command_substep > timeout_substeps { Twist::ZERO } else { self.command };
+            let target =
+                if self.substep - self.command_substep > timeout_substeps { Twist::ZERO } else { self.command };
             self.velocity = Twist::new(
                 limit(self.velocity.v, target.v, robot.max_linear_velocity, robot.max_linear_acceleration, dt),
                 limit(self.velocity.w, target.w, robot.max_angular_velocity, robot.max_angular_acceleration, dt),
@@ -345,7 +347,7 @@ impl Sim {
             self.odometer += (next.x - self.pose.x).hypot(next.y - self.pose.y);
             self.pose = next;
             self.substep += 1;
-            if self.substep % self.substeps_per_scan == 0 {
+            if self.substep.is_multiple_of(self.substeps_per_scan) {
                 scan_pose = Some(self.pose);
             }
             if self.status.is_done() {
@@ -404,13 +406,6 @@ impl Sim {
 
     /// The episode so far in BARN's terms.
     pub fn record(&self) -> EpisodeRecord {
-        EpisodeRecord::new(
-            &self.world_name,
-            self.seed,
-            self.status,
-            self.elapsed(),
-            self.odometer,
-            self.optimal_time,
-        )
+        EpisodeRecord::new(&self.world_name, self.seed, self.status, self.elapsed(), self.odometer, self.optimal_time)
     }
 }

@@ -35,15 +35,15 @@ pub struct PathFollower {
     /// Index of the route segment the robot is on; only moves forward.
     segment: usize,
     /// Beams within ±30° of straight ahead.
-    ahead_beams: std::ops::RangeInclusive<usize>,
+    ahead_beams: std::ops::Range<usize>,
 }
 
 impl PathFollower {
     pub fn new(world: &World, cfg: FollowConfig, laser: &LaserConfig) -> Self {
         let ahead: Vec<usize> = (0..laser.beams).filter(|&i| laser.beam_angle(i).abs() <= 0.52).collect();
         let ahead_beams = match (ahead.first(), ahead.last()) {
-            (Some(&a), Some(&b)) => a..=b,
-            _ => 1..=0,
+            (Some(&a), Some(&b)) => a..b + 1,
+            _ => 0..0,
         };
         let s = world.protocol.start;
         let mut route = vec![[s.x, s.y]];
@@ -80,9 +80,11 @@ impl PathFollower {
         if heading_error.abs() > 0.8 {
             v = 0.0; // turn in place first
         }
-        let ahead = obs.scan.ranges.get(self.ahead_beams.clone()).map_or(f64::INFINITY, |r| {
-            r.iter().map(|&r| r as f64).fold(f64::INFINITY, f64::min)
-        });
+        let ahead = obs
+            .scan
+            .ranges
+            .get(self.ahead_beams.clone())
+            .map_or(f64::INFINITY, |r| r.iter().map(|&r| r as f64).fold(f64::INFINITY, f64::min));
         if ahead < self.cfg.caution_distance {
             v = v.min(0.1);
         }

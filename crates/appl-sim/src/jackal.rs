@@ -76,10 +76,8 @@ impl JackalConfig {
     /// The collision footprint seen from above: the chassis box and the four wheel cylinders
     /// (each a `2·radius × width` rectangle), in `base_link`.
     pub fn footprint(&self) -> Footprint {
-        let mut boxes = vec![BodyBox {
-            center: [0.0, 0.0],
-            half: [self.chassis_size[0] / 2.0, self.chassis_size[1] / 2.0],
-        }];
+        let mut boxes =
+            vec![BodyBox { center: [0.0, 0.0], half: [self.chassis_size[0] / 2.0, self.chassis_size[1] / 2.0] }];
         for sx in [1.0, -1.0] {
             for sy in [1.0, -1.0] {
                 boxes.push(BodyBox {

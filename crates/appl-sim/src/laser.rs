@@ -75,11 +75,8 @@ pub struct Laser {
 
 impl Laser {
     pub fn new(config: LaserConfig) -> Self {
-        let increment = if config.beams > 1 {
-            (config.max_angle - config.min_angle) / (config.beams - 1) as f64
-        } else {
-            0.0
-        };
+        let increment =
+            if config.beams > 1 { (config.max_angle - config.min_angle) / (config.beams - 1) as f64 } else { 0.0 };
         let fan = Fan::new(config.min_angle, increment, config.beams);
         Self { config, fan, scratch: Default::default() }
     }
@@ -132,10 +129,7 @@ mod tests {
     #[test]
     fn ranges_match_hand_computed_geometry() {
         // A cylinder straight ahead at 2 m, and one at 90° to the left at 1 m.
-        let index = CircleIndex::new(
-            &[Circle { x: 2.0, y: 0.0, r: 0.075 }, Circle { x: 0.0, y: 1.0, r: 0.075 }],
-            0.15,
-        );
+        let index = CircleIndex::new(&[Circle { x: 2.0, y: 0.0, r: 0.075 }, Circle { x: 0.0, y: 1.0, r: 0.075 }], 0.15);
         let laser = noiseless();
         let mut ranges = Vec::new();
         laser.cast_into(&index, &Pose2::new(0.0, 0.0, 0.0), &mut ranges);

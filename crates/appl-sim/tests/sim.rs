@@ -183,8 +183,7 @@ fn bad_config_names_the_field() {
     let mut cfg = SimConfig::default();
     cfg.laser.range_max = f64::NAN;
     assert_eq!(Sim::new(cfg).err().unwrap().field, "laser.range_max");
-    let mut cfg = SimConfig::default();
-    cfg.physics_dt = 0.007;
+    let cfg = SimConfig { physics_dt: 0.007, ..SimConfig::default() };
     assert_eq!(Sim::new(cfg).err().unwrap().field, "control_period");
     let mut cfg = SimConfig::default();
     cfg.robot.max_linear_acceleration = -1.0;

@@ -112,11 +112,7 @@ fn filled_neighbours(g: &Grid, r: usize, c: usize) -> usize {
         .iter()
         .filter(|&&(dr, dc)| {
             let (rr, cc) = (r as isize + dr, c as isize + dc);
-            if rr < 0 || rr >= g.rows() as isize {
-                true
-            } else {
-                g.get_or(rr, cc, false)
-            }
+            if rr < 0 || rr >= g.rows() as isize { true } else { g.get_or(rr, cc, false) }
         })
         .count()
 }

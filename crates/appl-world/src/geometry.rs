@@ -24,10 +24,7 @@ impl Pose2 {
     #[inline]
     pub fn transform(&self, local: [f64; 2]) -> [f64; 2] {
         let (s, c) = self.yaw.sin_cos();
-        [
-            self.x + c * local[0] - s * local[1],
-            self.y + s * local[0] + c * local[1],
-        ]
+        [self.x + c * local[0] - s * local[1], self.y + s * local[0] + c * local[1]]
     }
 
     /// Composes `self ∘ other`: `other` is expressed in this pose's frame.
@@ -101,11 +98,7 @@ pub fn point_segment_dist2(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let ab = [b[0] - a[0], b[1] - a[1]];
     let ap = [p[0] - a[0], p[1] - a[1]];
     let len2 = ab[0] * ab[0] + ab[1] * ab[1];
-    let t = if len2 > 0.0 {
-        ((ap[0] * ab[0] + ap[1] * ab[1]) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let t = if len2 > 0.0 { ((ap[0] * ab[0] + ap[1] * ab[1]) / len2).clamp(0.0, 1.0) } else { 0.0 };
     let dx = ap[0] - t * ab[0];
     let dy = ap[1] - t * ab[1];
     dx * dx + dy * dy

@@ -86,9 +86,7 @@ impl Grid {
         if r == 0 || c == 0 || r + 1 == self.rows || c + 1 == self.cols {
             return true;
         }
-        NEIGHBOURS_8
-            .iter()
-            .any(|&(dr, dc)| !self.get((r as isize + dr) as usize, (c as isize + dc) as usize))
+        NEIGHBOURS_8.iter().any(|&(dr, dc)| !self.get((r as isize + dr) as usize, (c as isize + dc) as usize))
     }
 
     /// Renders the grid as text, `#` for obstacles, one line per row.
@@ -125,8 +123,7 @@ impl Grid {
 }
 
 /// The 8-neighbourhood offsets `(dr, dc)`.
-pub const NEIGHBOURS_8: [(isize, isize); 8] =
-    [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
+pub const NEIGHBOURS_8: [(isize, isize); 8] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
 
 #[cfg(test)]
 mod tests {

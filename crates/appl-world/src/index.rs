@@ -77,12 +77,7 @@ impl CircleIndex {
             Aabb { min_x: 0.0, min_y: 0.0, max_x: cell, max_y: cell }
         } else {
             circles.iter().fold(
-                Aabb {
-                    min_x: f64::INFINITY,
-                    min_y: f64::INFINITY,
-                    max_x: f64::NEG_INFINITY,
-                    max_y: f64::NEG_INFINITY,
-                },
+                Aabb { min_x: f64::INFINITY, min_y: f64::INFINITY, max_x: f64::NEG_INFINITY, max_y: f64::NEG_INFINITY },
                 |b, c| Aabb {
                     min_x: b.min_x.min(c.x - c.r),
                     min_y: b.min_y.min(c.y - c.r),
@@ -137,7 +132,9 @@ impl CircleIndex {
         let (bnx, bny) = (index.block_nx, index.block_ny);
         let home_cell: Vec<(usize, usize)> = circles
             .iter()
-            .map(|c| (index.cell_range(c.x, c.x, index.origin[0], nx).0, index.cell_range(c.y, c.y, index.origin[1], ny).0))
+            .map(|c| {
+                (index.cell_range(c.x, c.x, index.origin[0], nx).0, index.cell_range(c.y, c.y, index.origin[1], ny).0)
+            })
             .collect();
         let mut by_cell: Vec<(usize, u32)> =
             home_cell.iter().enumerate().map(|(id, &(i, j))| (j * nx + i, id as u32)).collect();
@@ -250,11 +247,8 @@ impl CircleIndex {
             let cell_exit = t_next_x.min(t_next_y);
             let mut best = f64::INFINITY;
             for &id in self.cell_items(k) {
-                // SAFETY of indexing: ids were produced from `circles` in `new`.
                 if let Some(t) = ray_circle(o, d, &self.circles[id as usize], t_min) {
-                    if t < best {
-                        best = t;
-                    }
+                    best = best.min(t);
                 }
             }
             if best <= cell_exit.min(t_max) {
@@ -281,7 +275,8 @@ impl CircleIndex {
     #[inline]
     pub fn any_near(&self, query: Aabb, mut f: impl FnMut(&Circle) -> bool) -> bool {
         let r = self.max_radius;
-        let grown = Aabb { min_x: query.min_x - r, min_y: query.min_y - r, max_x: query.max_x + r, max_y: query.max_y + r };
+        let grown =
+            Aabb { min_x: query.min_x - r, min_y: query.min_y - r, max_x: query.max_x + r, max_y: query.max_y + r };
         if grown.max_x < self.bounds.min_x
             || grown.min_x > self.bounds.max_x
             || grown.max_y < self.bounds.min_y
@@ -361,12 +356,12 @@ impl CircleIndex {
                     (lo.max(0), hi.min(last))
                 }
             };
-            for i in lo as usize..=hi as usize {
-                if out[i] <= near {
+            let (lo, hi) = (lo as usize, hi as usize);
+            for (best, d) in out[lo..=hi].iter_mut().zip(&fan.dirs[lo..=hi]) {
+                if *best <= near {
                     continue; // blocked nearer already
                 }
                 // |t·d − b|² = r²  →  t² − 2·(d·b)·t + k = 0.
-                let d = fan.dirs[i];
                 let proj = d[0] * bx + d[1] * by;
                 let disc = proj * proj - k;
                 if disc < 0.0 {
@@ -377,8 +372,8 @@ impl CircleIndex {
                     continue; // entirely behind the ray's start
                 }
                 let t = (proj - sq).max(t_min);
-                if t <= t_max && t < out[i] {
-                    out[i] = t;
+                if t <= t_max && t < *best {
+                    *best = t;
                 }
             }
         };
@@ -452,11 +447,7 @@ impl CircleIndex {
 
     /// Brute-force reference for [`CircleIndex::raycast`]: tests every circle.
     pub fn raycast_brute_force(&self, o: [f64; 2], d: [f64; 2], t_min: f64, t_max: f64) -> Option<f64> {
-        self.circles
-            .iter()
-            .filter_map(|c| ray_circle(o, d, c, t_min))
-            .filter(|&t| t <= t_max)
-            .min_by(f64::total_cmp)
+        self.circles.iter().filter_map(|c| ray_circle(o, d, c, t_min)).filter(|&t| t <= t_max).min_by(f64::total_cmp)
     }
 }
 
@@ -478,7 +469,8 @@ fn atan2_approx(y: f64, x: f64) -> f64 {
                 + z2 * (0.199_935_508_5
                     + z2 * (-0.142_088_994_4
                         + z2 * (0.106_562_639_3
-                            + z2 * (-0.075_289_640_0 + z2 * (0.042_909_613_8 + z2 * (-0.016_165_736_7 + z2 * 0.002_866_225_7))))))));
+                            + z2 * (-0.075_289_640_0
+                                + z2 * (0.042_909_613_8 + z2 * (-0.016_165_736_7 + z2 * 0.002_866_225_7))))))));
     let mut a = if swap { FRAC_PI_2 - p } else { p };
     if x < 0.0 {
         a = PI - a;
@@ -545,7 +537,11 @@ mod tests {
         let fan = Fan::new(-2.35619, 4.71238 / 719.0, 720);
         let mut out = Vec::new();
         for _ in 0..300 {
-            let pose = crate::Pose2::new(rng.random_range(-6.0..6.0), rng.random_range(-6.0..6.0), rng.random_range(-3.2..3.2));
+            let pose = crate::Pose2::new(
+                rng.random_range(-6.0..6.0),
+                rng.random_range(-6.0..6.0),
+                rng.random_range(-3.2..3.2),
+            );
             index.cast_fan(&fan, &pose, 0.1, 30.0, &mut out);
             let (s, c) = pose.yaw.sin_cos();
             for (i, d) in fan.dirs.iter().enumerate() {
@@ -558,9 +554,41 @@ mod tests {
     }
 
     #[test]
+    fn fan_cast_and_single_rays_agree_with_brute_force_on_barn_worlds() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let fan = Fan::new(-2.35619, 4.71238 / 719.0, 720);
+        let mut out = Vec::new();
+        for i in [0, 61, 123, 187, 250, 299] {
+            let world = crate::World::barn(i).unwrap();
+            let index = world.index();
+            for _ in 0..40 {
+                let pose = crate::Pose2::new(
+                    rng.random_range(-4.6..0.1),
+                    rng.random_range(0.0..12.0),
+                    rng.random_range(-3.2..3.2),
+                );
+                index.cast_fan(&fan, &pose, 0.1, 30.0, &mut out);
+                let (s, c) = pose.yaw.sin_cos();
+                for (k, d) in fan.dirs.iter().enumerate() {
+                    let wd = [c * d[0] - s * d[1], s * d[0] + c * d[1]];
+                    let brute = index.raycast_brute_force([pose.x, pose.y], wd, 0.1, 30.0);
+                    let dda = index.raycast([pose.x, pose.y], wd, 0.1, 30.0);
+                    match (brute, dda) {
+                        (Some(b), Some(g)) => {
+                            assert!((b - g).abs() < 1e-9 && (b - out[k]).abs() < 1e-9, "world {i} ray {k}")
+                        }
+                        (None, None) => assert!(out[k].is_infinite(), "world {i} ray {k}"),
+                        other => panic!("world {i} ray {k} at {pose:?}: {other:?}"),
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn atan2_approximation_is_within_a_micro_radian() {
         for k in 0..10_000 {
-            let a = -3.14159 + k as f64 * 6.28318 / 10_000.0;
+            let a = -std::f64::consts::PI + (k as f64 + 0.5) * std::f64::consts::TAU / 10_000.0;
             let (y, x) = (a.sin() * 3.0, a.cos() * 3.0);
             assert!((atan2_approx(y, x) - y.atan2(x)).abs() < 1e-6, "{a}");
         }
@@ -569,9 +597,7 @@ mod tests {
     #[test]
     fn axis_aligned_rays_along_cell_boundaries() {
         // Lattice-aligned circles like BARN's: rays exactly along cell edges must still hit.
-        let circles: Vec<Circle> = (0..10)
-            .map(|k| Circle { x: 0.075 + 0.15 * k as f64, y: 0.075, r: 0.075 })
-            .collect();
+        let circles: Vec<Circle> = (0..10).map(|k| Circle { x: 0.075 + 0.15 * k as f64, y: 0.075, r: 0.075 }).collect();
         let index = CircleIndex::new(&circles, 0.15);
         // Along y = 0.15 (tangent to the top of every circle) from the left.
         let t = index.raycast([-1.0, 0.15], [1.0, 0.0], 0.0, 30.0).unwrap();

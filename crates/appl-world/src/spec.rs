@@ -36,7 +36,9 @@ pub struct WorldSpec {
 pub enum SpecError {
     #[error("empty world spec")]
     Empty,
-    #[error("unknown world spec `{0}` (expected barn:N, barn:train, barn:test, barn:all, ca:SEED, ca:A..B or a .npy/.json file)")]
+    #[error(
+        "unknown world spec `{0}` (expected barn:N, barn:train, barn:test, barn:all, ca:SEED, ca:A..B or a .npy/.json file)"
+    )]
     Unknown(String),
     #[error("world spec `{spec}`: BARN world {index} does not exist (valid: 0..=299)")]
     OutOfRange { spec: String, index: u64 },
@@ -119,10 +121,9 @@ impl WorldSource {
     /// Builds the world (reads the file for file sources).
     pub fn load(&self) -> Result<World, SpecError> {
         match self {
-            WorldSource::Barn(i) => World::barn(*i).map_err(|e| SpecError::File {
-                file: format!("barn:{i}"),
-                message: e.to_string(),
-            }),
+            WorldSource::Barn(i) => {
+                World::barn(*i).map_err(|e| SpecError::File { file: format!("barn:{i}"), message: e.to_string() })
+            }
             WorldSource::Generated(seed) => {
                 let g = generator::generate(*seed);
                 Ok(World::new(format!("ca:{seed}"), g.grid, g.path).expect("generator makes 30×30 worlds"))
@@ -179,9 +180,8 @@ pub fn load_file(path: &Path) -> Result<World, SpecError> {
             }
             cells
         }
-        None => plan_barn_path(&grid).ok_or_else(|| {
-            file_error(path, "no C-space path from column 0 to column 29 (BARN's A* found none)")
-        })?,
+        None => plan_barn_path(&grid)
+            .ok_or_else(|| file_error(path, "no C-space path from column 0 to column 29 (BARN's A* found none)"))?,
     };
     let name = path.display().to_string();
     World::new(name, grid, cells).map_err(|e| file_error(path, e.to_string()))

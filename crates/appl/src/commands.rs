@@ -278,12 +278,7 @@ pub fn scan(args: &ScanArgs) -> Result<()> {
     } else {
         let hits: Vec<f32> = scan.ranges.iter().copied().filter(|r| r.is_finite()).collect();
         let min = hits.iter().copied().fold(f32::INFINITY, f32::min);
-        println!(
-            "{} beams, {} returns, nearest {:.3} m (use --json for all ranges)",
-            ranges.len(),
-            hits.len(),
-            min
-        );
+        println!("{} beams, {} returns, nearest {:.3} m (use --json for all ranges)", ranges.len(), hits.len(), min);
     }
     Ok(())
 }

@@ -1,0 +1,167 @@
+//! The command line as a user drives it: real processes, real files.
+
+use std::process::{Command, Output};
+
+fn appl(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_appl")).args(args).output().expect("appl runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("appl-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Independent reference: the first intersection of a ray with any cylinder, by the quadratic
+/// formula over every cylinder (no index, no fan).
+fn reference_range(obstacles: &[(f64, f64)], o: (f64, f64), a: f64, min: f64, max: f64) -> Option<f64> {
+    let (dx, dy) = (a.cos(), a.sin());
+    let mut best: Option<f64> = None;
+    for &(cx, cy) in obstacles {
+        let (fx, fy) = (o.0 - cx, o.1 - cy);
+        let b = fx * dx + fy * dy;
+        let c = fx * fx + fy * fy - 0.075 * 0.075;
+        let disc = b * b - c;
+        if disc < 0.0 {
+            continue;
+        }
+        let t = -b - disc.sqrt();
+        if t >= min && t <= max && best.is_none_or(|b| t < b) {
+            best = Some(t);
+        }
+    }
+    best
+}
+
+#[test]
+fn scan_json_matches_an_independent_ray_caster() {
+    let world = appl_world::World::barn(17).unwrap();
+    let obstacles: Vec<(f64, f64)> = world.obstacles.iter().map(|c| (c.x, c.y)).collect();
+    for pose in [(-2.25, 3.0, 1.5707963), (-1.2, 6.7, 0.4), (-3.0, 8.0, -2.0), (-2.0, 11.0, 3.0)] {
+        let arg = format!("{},{},{}", pose.0, pose.1, pose.2);
+        let out = appl(&["scan", "--world", "barn:17", "--pose", &arg, "--noise", "off", "--json"]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let v: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+        let ranges = v["ranges"].as_array().unwrap();
+        assert_eq!(ranges.len(), 720);
+        for (i, r) in ranges.iter().enumerate() {
+            // Beam i as Gazebo spaces it.
+            let a = pose.2 + -2.35619 + i as f64 * (4.71238 / 719.0);
+            let expected = reference_range(&obstacles, (pose.0, pose.1), a, 0.1, 30.0);
+            match (r.as_f64(), expected) {
+                (Some(got), Some(want)) => assert!((got - want).abs() < 1e-5, "beam {i}: {got} vs {want}"),
+                (None, None) => {}
+                other => panic!("beam {i} at {pose:?}: {other:?}"),
+            }
+        }
+    }
+}
+
+#[test]
+fn worlds_stats_json_has_one_object_per_world_with_the_five_metrics() {
+    let out = appl(&["worlds", "stats", "barn:test", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let lines: Vec<serde_json::Value> = stdout(&out).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 50);
+    assert_eq!(lines[0]["world"], "barn:0");
+    for key in
+        ["distance_to_closest_obstacle", "average_visibility", "dispersion", "characteristic_dimension", "tortuosity"]
+    {
+        assert!(lines.iter().all(|l| l[key].is_number()), "{key}");
+    }
+    let generated = appl(&["worlds", "stats", "ca:0..3", "--json"]);
+    assert_eq!(stdout(&generated).lines().count(), 3);
+}
+
+#[test]
+fn simulate_is_deterministic_and_render_draws_its_trace() {
+    let dir = temp_dir("simulate");
+    let trace = dir.join("t.json");
+    let run = |seed: &str| {
+        let out =
+            appl(&["simulate", "--world", "barn:42", "--seed", seed, "--json", "--trace", trace.to_str().unwrap()]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        stdout(&out)
+    };
+    let a = run("3");
+    assert_eq!(a, run("3"));
+    assert_ne!(a, run("4"));
+    let record: serde_json::Value = serde_json::from_str(&a).unwrap();
+    for key in ["success", "collided", "timeout", "time_s", "path_length_m", "nav_metric"] {
+        assert!(!record[key].is_null(), "{key}");
+    }
+    for ext in ["png", "svg"] {
+        let img = dir.join(format!("w.{ext}"));
+        let out =
+            appl(&["render", "--world", "barn:42", "--trace", trace.to_str().unwrap(), "--out", img.to_str().unwrap()]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        assert!(std::fs::metadata(&img).unwrap().len() > 10_000);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_input_is_a_clear_error_not_a_panic() {
+    let dir = temp_dir("bad");
+    let bad_npy = dir.join("broken.npy");
+    std::fs::write(&bad_npy, b"\x93NUMPY\x01\x00garbage").unwrap();
+    let bad_trace = dir.join("trace.json");
+    std::fs::write(&bad_trace, b"{ not json").unwrap();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec!["scan".into(), "--world".into(), "mars:1".into(), "--pose".into(), "0,0,0".into()], "unknown world spec"),
+        (vec!["scan".into(), "--world".into(), "barn:300".into(), "--pose".into(), "0,0,0".into()], "does not exist"),
+        (vec!["scan".into(), "--world".into(), "barn:1".into(), "--pose".into(), "0,NaN,0".into()], "Y = `NaN`"),
+        (
+            vec!["scan".into(), "--world".into(), bad_npy.display().to_string(), "--pose".into(), "0,0,0".into()],
+            "broken.npy",
+        ),
+        (vec!["worlds".into(), "stats".into(), "barn:7..3".into()], "empty range"),
+        (
+            vec![
+                "render".into(),
+                "--world".into(),
+                "barn:1".into(),
+                "--trace".into(),
+                bad_trace.display().to_string(),
+                "--out".into(),
+                dir.join("x.png").display().to_string(),
+            ],
+            "not a valid trace",
+        ),
+        (vec!["render".into(), "--world".into(), "barn:1".into(), "--out".into(), "x.gif".into()], ".png or .svg"),
+        (vec!["simulate".into(), "--world".into(), "barn:1".into(), "--speed=-1".into()], "--speed"),
+    ];
+    for (args, needle) in cases {
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let out = appl(&refs);
+        let err = stderr(&out);
+        assert!(!out.status.success(), "{args:?} should fail");
+        assert!(err.contains(needle), "{args:?}: stderr was {err}");
+        assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    }
+    assert!(!dir.join("x.png").exists(), "no output on failure");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn exported_worlds_load_back_as_files() {
+    let dir = temp_dir("export");
+    let out = appl(&["worlds", "export", "ca:5,barn:9", "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let back = appl(&["worlds", "stats", dir.join("grid_1.npy").to_str().unwrap(), "--json"]);
+    assert!(back.status.success(), "{}", stderr(&back));
+    let original = appl(&["worlds", "stats", "barn:9", "--json"]);
+    let a: serde_json::Value = serde_json::from_str(stdout(&back).trim()).unwrap();
+    let b: serde_json::Value = serde_json::from_str(stdout(&original).trim()).unwrap();
+    assert_eq!(a["cylinders"], b["cylinders"]);
+    assert_eq!(a["occupied_fraction"], b["occupied_fraction"]);
+    std::fs::remove_dir_all(&dir).ok();
+}

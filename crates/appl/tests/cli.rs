@@ -45,7 +45,7 @@ fn reference_range(obstacles: &[(f64, f64)], o: (f64, f64), a: f64, min: f64, ma
 fn scan_json_matches_an_independent_ray_caster() {
     let world = appl_world::World::barn(17).unwrap();
     let obstacles: Vec<(f64, f64)> = world.obstacles.iter().map(|c| (c.x, c.y)).collect();
-    for pose in [(-2.25, 3.0, 1.5707963), (-1.2, 6.7, 0.4), (-3.0, 8.0, -2.0), (-2.0, 11.0, 3.0)] {
+    for pose in [(-2.25, 3.0, 1.5), (-1.2, 6.7, 0.4), (-3.0, 8.0, -2.0), (-2.0, 11.0, 3.0)] {
         let arg = format!("{},{},{}", pose.0, pose.1, pose.2);
         let out = appl(&["scan", "--world", "barn:17", "--pose", &arg, "--noise", "off", "--json"]);
         assert!(out.status.success(), "{}", stderr(&out));

@@ -108,10 +108,7 @@ pub const PARAMS: [ParamSpec; DIM] = [
     },
     ParamSpec {
         name: "inflation_radius",
-        ros_names: &[
-            "global_costmap/inflater_layer/inflation_radius",
-            "local_costmap/inflater_layer/inflation_radius",
-        ],
+        ros_names: &["global_costmap/inflater_layer/inflation_radius", "local_costmap/inflater_layer/inflation_radius"],
         unit: "m",
         min: 0.10,
         max: 0.60,
@@ -143,9 +140,13 @@ pub const LIBRARY: [(&str, [f64; DIM]); 7] = [
 /// Why a parameter set is not acceptable. Each variant names the field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ParamError {
-    #[error("unknown parameter `{0}` (known: max_vel_x, max_vel_theta, vx_samples, vtheta_samples, occdist_scale, path_distance_bias, goal_distance_bias, inflation_radius)")]
+    #[error(
+        "unknown parameter `{0}` (known: max_vel_x, max_vel_theta, vx_samples, vtheta_samples, occdist_scale, path_distance_bias, goal_distance_bias, inflation_radius)"
+    )]
     UnknownName(String),
-    #[error("unknown parameter set `{0}` (use default, theta1..theta7, a library name, key=value pairs or a .toml/.json file)")]
+    #[error(
+        "unknown parameter set `{0}` (use default, theta1..theta7, a library name, key=value pairs or a .toml/.json file)"
+    )]
     UnknownSet(String),
     #[error("parameter `{name}`: `{text}` is not a number")]
     NotANumber { name: String, text: String },
@@ -187,7 +188,12 @@ impl ParamSet {
                 return Err(ParamError::NonFinite { name: spec.name, value: v });
             }
             if v < spec.hard_min || v > spec.hard_max {
-                return Err(ParamError::OutOfRange { name: spec.name, value: v, min: spec.hard_min, max: spec.hard_max });
+                return Err(ParamError::OutOfRange {
+                    name: spec.name,
+                    value: v,
+                    min: spec.hard_min,
+                    max: spec.hard_max,
+                });
             }
         }
         Ok(())

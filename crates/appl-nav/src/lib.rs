@@ -1,0 +1,10 @@
+//! # appl-nav
+//!
+//! The robot software APPLE tunes: ROS 1 move_base with navfn and base_local_planner's
+//! TrajectoryPlanner in DWA mode, configured as on the BARN Jackal, reimplemented from
+//! `shared/design/ros-navigation-spec.md` (section numbers in the docs refer to it).
+
+pub mod costmap;
+pub mod layers;
+pub mod navfn;
+pub mod params;

@@ -1,0 +1,463 @@
+//! navfn: the Dijkstra global planner of ROS 1 (spec §2), in f32 as the C++ computes it.
+//!
+//! The potential grows **from the robot cell** until it reaches the goal cell; the path is then
+//! extracted by gradient descent from the goal and reversed. Working arrays are sized to the map
+//! but reset only where a plan touched them, and costs are translated on access: both are
+//! equivalent to navfn's full-array set-up (tested against a straightforward transcription).
+
+use crate::costmap::{Costmap2D, FREE};
+
+const COST_NEUTRAL: u8 = 50;
+const COST_OBS: u8 = 254;
+const POT_HIGH: f32 = 1.0e10;
+const PRIORITY_BUF_SIZE: usize = 10_000;
+const PRI_INC: f32 = 2.0 * COST_NEUTRAL as f32;
+const INVSQRT2: f64 = 0.707106781;
+const PATH_STEP: f32 = 0.5;
+
+/// A plan pose in the costmap frame: position and yaw.
+pub type PlanPose = [f64; 3];
+
+/// Why navfn produced no plan.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlanError {
+    RobotOffMap,
+    GoalOffMap,
+    /// The goal cell never received a potential.
+    NoPotentialAtGoal,
+    /// Gradient descent failed (out of bounds, zero gradient, high potential or step budget).
+    PathExtraction,
+}
+
+/// navfn's reusable state.
+#[derive(Clone, Debug, Default)]
+pub struct NavFn {
+    nx: usize,
+    ny: usize,
+    pot: Vec<f32>,
+    gradx: Vec<f32>,
+    grady: Vec<f32>,
+    pending: Vec<bool>,
+    touched: Vec<u32>,
+    cur: Vec<u32>,
+    next: Vec<u32>,
+    over: Vec<u32>,
+    /// Extracted path in fractional cells (goal → robot), for tests and drawings.
+    pub path_cells: Vec<[f32; 2]>,
+}
+
+impl NavFn {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn resize(&mut self, nx: usize, ny: usize) {
+        if self.nx != nx || self.ny != ny {
+            self.nx = nx;
+            self.ny = ny;
+            self.pot = vec![POT_HIGH; nx * ny];
+            self.gradx = vec![0.0; nx * ny];
+            self.grady = vec![0.0; nx * ny];
+            self.pending = vec![false; nx * ny];
+            self.touched.clear();
+        }
+    }
+
+    fn reset_touched(&mut self) {
+        for &k in &self.touched {
+            let k = k as usize;
+            self.pot[k] = POT_HIGH;
+            self.gradx[k] = 0.0;
+            self.grady[k] = 0.0;
+            self.pending[k] = false;
+        }
+        self.touched.clear();
+    }
+
+    /// `makePlan` from the robot position to `goal` (position + yaw). Writes `FREE` into the robot
+    /// cell of `costmap` first, as NavfnROS does to the live global costmap **[quirk]**.
+    pub fn make_plan(
+        &mut self,
+        costmap: &mut Costmap2D,
+        robot: [f64; 2],
+        goal: PlanPose,
+    ) -> Result<Vec<PlanPose>, PlanError> {
+        let (rx, ry) = costmap.world_to_map(robot[0], robot[1]).ok_or(PlanError::RobotOffMap)?;
+        costmap.set_cost(rx, ry, FREE);
+        let (nx, ny) = (costmap.size_x(), costmap.size_y());
+        self.resize(nx, ny);
+        self.reset_touched();
+        let (gx, gy) = costmap.world_to_map(goal[0], goal[1]).ok_or(PlanError::GoalOffMap)?;
+        let cost = Costs { data: costmap.data(), nx, ny };
+        // Set-up: seed the robot cell, push its four neighbours.
+        let robot_k = ry * nx + rx;
+        self.set_pot(robot_k, 0.0);
+        self.cur.clear();
+        self.next.clear();
+        self.over.clear();
+        for n in [robot_k as i64 + 1, robot_k as i64 - 1, robot_k as i64 - nx as i64, robot_k as i64 + nx as i64] {
+            push(&mut self.cur, &mut self.pending, &mut self.touched, &cost, n);
+        }
+        let goal_k = gy * nx + gx;
+        self.propagate(&cost, goal_k);
+        if self.pot[goal_k] >= POT_HIGH {
+            return Err(PlanError::NoPotentialAtGoal);
+        }
+        self.calc_path(goal_k, robot_k, 4 * nx).ok_or(PlanError::PathExtraction)?;
+        let (o, r) = (costmap.origin(), costmap.resolution());
+        // Corner-referenced world points, reversed (robot first), yaw 0; then the goal pose.
+        let mut plan: Vec<PlanPose> =
+            self.path_cells.iter().rev().map(|p| [o[0] + p[0] as f64 * r, o[1] + p[1] as f64 * r, 0.0]).collect();
+        plan.push(goal);
+        Ok(plan)
+    }
+
+    /// Every write goes through here or `push`/`grad_cell`, which log the cell for the next reset
+    /// (duplicates are harmless).
+    #[inline]
+    fn set_pot(&mut self, k: usize, p: f32) {
+        self.touched.push(k as u32);
+        self.pot[k] = p;
+    }
+
+    fn propagate(&mut self, cost: &Costs, goal_k: usize) {
+        let (nx, ny) = (self.nx, self.ny);
+        let cycles = (nx * ny / 20).max(nx + ny);
+        let mut threshold = COST_OBS as f32;
+        for _ in 0..cycles {
+            if self.cur.is_empty() && self.next.is_empty() {
+                break;
+            }
+            for &n in &self.cur {
+                self.pending[n as usize] = false;
+            }
+            let cur = std::mem::take(&mut self.cur);
+            for &n in &cur {
+                self.update_cell(cost, n as usize, threshold);
+            }
+            self.cur = cur;
+            self.cur.clear();
+            std::mem::swap(&mut self.cur, &mut self.next);
+            if self.cur.is_empty() {
+                threshold += PRI_INC;
+                std::mem::swap(&mut self.cur, &mut self.over);
+            }
+            if self.pot[goal_k] < POT_HIGH {
+                break;
+            }
+        }
+    }
+
+    #[inline]
+    fn update_cell(&mut self, cost: &Costs, n: usize, threshold: f32) {
+        let nx = self.nx;
+        let c = cost.at(n);
+        if c >= COST_OBS {
+            return;
+        }
+        let (l, r, u, d) = (self.pot[n - 1], self.pot[n + 1], self.pot[n - nx], self.pot[n + nx]);
+        let tc = if l < r { l } else { r };
+        let mut ta = if u < d { u } else { d };
+        let hf = c as f32;
+        let mut dc = tc - ta;
+        if dc < 0.0 {
+            dc = -dc;
+            ta = tc;
+        }
+        let pot = if dc >= hf {
+            ta + hf
+        } else {
+            let q = (dc / hf) as f64;
+            let v = (-0.2301 * q * q + 0.5307 * q + 0.7040) as f32;
+            ta + hf * v
+        };
+        if pot < self.pot[n] {
+            let le = (INVSQRT2 * cost.at(n - 1) as f64) as f32;
+            let re = (INVSQRT2 * cost.at(n + 1) as f64) as f32;
+            let ue = (INVSQRT2 * cost.at(n - nx) as f64) as f32;
+            let de = (INVSQRT2 * cost.at(n + nx) as f64) as f32;
+            self.set_pot(n, pot);
+            let target = if pot < threshold { &mut self.next } else { &mut self.over };
+            if l > pot + le {
+                push(target, &mut self.pending, &mut self.touched, cost, n as i64 - 1);
+            }
+            if r > pot + re {
+                push(target, &mut self.pending, &mut self.touched, cost, n as i64 + 1);
+            }
+            if u > pot + ue {
+                push(target, &mut self.pending, &mut self.touched, cost, n as i64 - nx as i64);
+            }
+            if d > pot + de {
+                push(target, &mut self.pending, &mut self.touched, cost, n as i64 + nx as i64);
+            }
+        }
+    }
+
+    /// `calcPath`: gradient descent from `start` (the goal cell) toward the robot cell.
+    fn calc_path(&mut self, start: usize, robot: usize, max_cycles: usize) -> Option<()> {
+        let nx = self.nx;
+        let ns = self.nx * self.ny;
+        self.path_cells.clear();
+        let mut stc = start;
+        let (mut dx, mut dy) = (0.0f32, 0.0f32);
+        for _ in 0..max_cycles {
+            let nearest =
+                (stc as i64 + dx.round() as i64 + (nx as f64 * dy.round() as f64) as i64).clamp(0, ns as i64 - 1);
+            if self.pot[nearest as usize] < COST_NEUTRAL as f32 {
+                self.path_cells.push([(robot % nx) as f32, (robot / nx) as f32]);
+                return Some(());
+            }
+            if stc < nx || stc > ns - nx {
+                return None;
+            }
+            self.path_cells.push([(stc % nx) as f32 + dx, (stc / nx) as f32 + dy]);
+            let np = self.path_cells.len();
+            let oscillation = np > 2 && self.path_cells[np - 1] == self.path_cells[np - 3];
+            let (up, down) = (stc + nx, stc - nx);
+            let p = &self.pot;
+            let near_high =
+                [stc, stc + 1, stc - 1, up, up + 1, up - 1, down, down + 1, down - 1].iter().any(|&k| p[k] >= POT_HIGH);
+            if near_high || oscillation {
+                // Follow the grid to the lowest 8-neighbour; the baseline is truncated to an
+                // integer as in the C++ (`int minp = potarr[stc]`) **[quirk]**.
+                let mut minc = stc;
+                let mut minp = c_float_to_int(p[stc]) as f32;
+                for k in [down - 1, down, down + 1, stc - 1, stc + 1, up - 1, up, up + 1] {
+                    if p[k] < minp {
+                        minp = p[k];
+                        minc = k;
+                    }
+                }
+                stc = minc;
+                dx = 0.0;
+                dy = 0.0;
+                if self.pot[stc] >= POT_HIGH {
+                    return None;
+                }
+            } else {
+                for k in [stc, stc + 1, up, up + 1] {
+                    self.grad_cell(k);
+                }
+                let (gx, gy) = (&self.gradx, &self.grady);
+                let interp = |a: f32, b: f32, t: f32| ((1.0 - t as f64) * a as f64 + (t * b) as f64) as f32;
+                let x1 = interp(gx[stc], gx[stc + 1], dx);
+                let x2 = interp(gx[up], gx[up + 1], dx);
+                let x = interp(x1, x2, dy);
+                let y1 = interp(gy[stc], gy[stc + 1], dx);
+                let y2 = interp(gy[up], gy[up + 1], dx);
+                let y = interp(y1, y2, dy);
+                if x == 0.0 && y == 0.0 {
+                    return None;
+                }
+                let ss = (PATH_STEP as f64 / (x as f64).hypot(y as f64)) as f32;
+                dx += x * ss;
+                dy += y * ss;
+                if dx > 1.0 {
+                    stc += 1;
+                    dx -= 1.0;
+                }
+                if dx < -1.0 {
+                    stc -= 1;
+                    dx += 1.0;
+                }
+                if dy > 1.0 {
+                    stc += nx;
+                    dy -= 1.0;
+                }
+                if dy < -1.0 {
+                    stc -= nx;
+                    dy += 1.0;
+                }
+            }
+        }
+        None
+    }
+
+    /// `gradCell`: the normalised downhill gradient, cached once its components sum positive.
+    fn grad_cell(&mut self, n: usize) {
+        let nx = self.nx;
+        let ns = nx * self.ny;
+        if self.gradx[n] + self.grady[n] > 0.0 {
+            return;
+        }
+        if n < nx || n > ns - nx {
+            return;
+        }
+        let p = &self.pot;
+        let cv = p[n];
+        let (mut dx, mut dy) = (0.0f32, 0.0f32);
+        if cv >= POT_HIGH {
+            if p[n - 1] < POT_HIGH {
+                dx = -(COST_OBS as f32);
+            } else if p[n + 1] < POT_HIGH {
+                dx = COST_OBS as f32;
+            }
+            if p[n - nx] < POT_HIGH {
+                dy = -(COST_OBS as f32);
+            } else if p[n + nx] < POT_HIGH {
+                dy = COST_OBS as f32;
+            }
+        } else {
+            if p[n - 1] < POT_HIGH {
+                dx += p[n - 1] - cv;
+            }
+            if p[n + 1] < POT_HIGH {
+                dx += cv - p[n + 1];
+            }
+            if p[n - nx] < POT_HIGH {
+                dy += p[n - nx] - cv;
+            }
+            if p[n + nx] < POT_HIGH {
+                dy += cv - p[n + nx];
+            }
+        }
+        let norm = (dx as f64).hypot(dy as f64) as f32;
+        if norm > 0.0 {
+            let inv = (1.0 / norm as f64) as f32;
+            self.touched.push(n as u32);
+            self.gradx[n] = inv * dx;
+            self.grady[n] = inv * dy;
+        }
+    }
+
+    /// The potential of a cell after the last plan (1e10 where none).
+    pub fn potential(&self, mx: usize, my: usize) -> f32 {
+        self.pot[my * self.nx + mx]
+    }
+}
+
+/// C's float → int conversion on x86-64 (`cvttss2si`): truncation, and `INT_MIN` when the value
+/// does not fit (as happens for the 1e10 "no potential" marker).
+fn c_float_to_int(v: f32) -> i32 {
+    if v.is_finite() && v > -2_147_483_648.0 && v < 2_147_483_648.0 { v as i32 } else { i32::MIN }
+}
+
+/// `setCostmap`'s translation: 0…252 → trunc(50 + 0.8·v); 253, 254 → 254 (impassable);
+/// 255 → 253 (`allow_unknown`).
+static COST_LUT: [u8; 256] = {
+    let mut lut = [COST_OBS; 256];
+    let mut v = 0;
+    while v < 253 {
+        let t = (COST_NEUTRAL as f64 + 0.8 * v as f64) as i32;
+        lut[v] = if t >= COST_OBS as i32 { COST_OBS - 1 } else { t as u8 };
+        v += 1;
+    }
+    lut[255] = COST_OBS - 1;
+    lut
+};
+
+/// Navfn costs of a costmap, translated on access; the map border counts as an obstacle.
+struct Costs<'a> {
+    data: &'a [u8],
+    nx: usize,
+    ny: usize,
+}
+
+impl Costs<'_> {
+    #[inline]
+    fn at(&self, k: usize) -> u8 {
+        let (x, y) = (k % self.nx, k / self.nx);
+        if x == 0 || y == 0 || x + 1 == self.nx || y + 1 == self.ny {
+            COST_OBS
+        } else {
+            COST_LUT[self.data[k] as usize]
+        }
+    }
+}
+
+#[inline]
+fn push(buf: &mut Vec<u32>, pending: &mut [bool], touched: &mut Vec<u32>, cost: &Costs, n: i64) {
+    let ns = (cost.nx * cost.ny) as i64;
+    if n < 0 || n >= ns {
+        return;
+    }
+    let n = n as usize;
+    if pending[n] || cost.at(n) >= COST_OBS || buf.len() >= PRIORITY_BUF_SIZE {
+        return;
+    }
+    touched.push(n as u32);
+    buf.push(n as u32);
+    pending[n] = true;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::costmap::LETHAL;
+
+    fn open_map(n: usize) -> Costmap2D {
+        Costmap2D::new(n, n, 0.05, [0.0, 0.0], FREE)
+    }
+
+    #[test]
+    fn straight_line_plan_on_an_empty_map_is_corner_referenced() {
+        let mut map = open_map(40);
+        let mut nf = NavFn::new();
+        // Robot at the centre of cell (5, 20), goal at the centre of (30, 20).
+        let plan = nf.make_plan(&mut map, [0.275, 1.025], [1.525, 1.025, 0.3]).unwrap();
+        let first = plan[0];
+        assert!((first[0] - 0.25).abs() < 1e-9 && (first[1] - 1.0).abs() < 1e-9, "{first:?}");
+        assert_eq!(*plan.last().unwrap(), [1.525, 1.025, 0.3]);
+        // Along the row, points about half a cell apart, all with yaw 0.
+        for w in plan[..plan.len() - 1].windows(2) {
+            assert!((w[1][1] - 1.0).abs() < 1e-6);
+            assert!(w[0][2] == 0.0);
+        }
+        assert!(plan.len() > 45 && plan.len() < 55, "{}", plan.len());
+        // Potential along the row grows by one neutral cost (50) per cell.
+        assert!((nf.potential(6, 20) - 50.0).abs() < 1e-3);
+        assert!((nf.potential(10, 20) - 250.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn plan_goes_around_a_wall_and_fails_when_blocked() {
+        let mut map = open_map(40);
+        for y in 5..35 {
+            map.set_cost(20, y, LETHAL);
+        }
+        let mut nf = NavFn::new();
+        let plan = nf.make_plan(&mut map, [0.525, 1.025], [1.525, 1.025, 0.0]).unwrap();
+        // It must pass the wall's end (y ≥ 35 or y < 5 cells).
+        let detour = plan.iter().any(|p| p[1] / 0.05 >= 34.0 || p[1] / 0.05 <= 5.0);
+        assert!(detour);
+        for p in &plan {
+            let (mx, my) = map.world_to_map(p[0] + 0.025, p[1] + 0.025).unwrap();
+            assert_ne!(map.cost(mx, my), LETHAL, "plan crosses the wall at {p:?}");
+        }
+        for y in 0..40 {
+            map.set_cost(20, y, LETHAL);
+        }
+        assert_eq!(nf.make_plan(&mut map, [0.525, 1.025], [1.525, 1.025, 0.0]), Err(PlanError::NoPotentialAtGoal));
+    }
+
+    #[test]
+    fn robot_cell_is_cleared_in_the_costmap() {
+        let mut map = open_map(40);
+        map.set_cost(5, 20, 200);
+        let mut nf = NavFn::new();
+        nf.make_plan(&mut map, [0.275, 1.025], [1.525, 1.025, 0.0]).unwrap();
+        assert_eq!(map.cost(5, 20), FREE);
+    }
+
+    #[test]
+    fn repeated_plans_reuse_state_without_leaking_it() {
+        let mut map = open_map(60);
+        for y in 10..50 {
+            map.set_cost(30, y, 180);
+        }
+        let mut a = NavFn::new();
+        let p1 = a.make_plan(&mut map.clone(), [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
+        let _ = a.make_plan(&mut map.clone(), [2.0, 0.3], [0.3, 2.6, 0.0]).unwrap();
+        let p3 = a.make_plan(&mut map.clone(), [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
+        let fresh = NavFn::new().make_plan(&mut map.clone(), [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
+        assert_eq!(p1, p3);
+        assert_eq!(p1, fresh);
+    }
+
+    #[test]
+    fn float_to_int_matches_x86() {
+        assert_eq!(c_float_to_int(1.0e10), i32::MIN);
+        assert_eq!(c_float_to_int(123.9), 123);
+        assert_eq!(c_float_to_int(-1.5), -1);
+    }
+}

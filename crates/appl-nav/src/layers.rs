@@ -458,6 +458,9 @@ pub struct LayeredCostmap {
     obstacles: ObstacleLayer,
     inflation: InflationLayer,
     footprint: Vec<[f64; 2]>,
+    /// Cells of the master that may have changed since [`LayeredCostmap::take_dirty`] was last
+    /// called: `[x0, xn) × [y0, yn)`.
+    dirty: Option<[usize; 4]>,
 }
 
 impl LayeredCostmap {
@@ -469,7 +472,21 @@ impl LayeredCostmap {
         let obstacles = ObstacleLayer { grid: master.clone(), transformed_footprint: vec![], extra_bounds: None };
         let inflation =
             InflationLayer::new(cfg.inflation_radius, cfg.cost_scaling_factor, inscribed_radius, cfg.resolution);
-        Self { cfg, master, obstacles, inflation, footprint }
+        let dirty = Some([0, 0, master.size_x(), master.size_y()]);
+        Self { cfg, master, obstacles, inflation, footprint, dirty }
+    }
+
+    /// The window of master cells written since the last call (for consumers that cache a
+    /// translation of the map, like navfn).
+    pub fn take_dirty(&mut self) -> Option<[usize; 4]> {
+        self.dirty.take()
+    }
+
+    fn mark_dirty(&mut self, w: [usize; 4]) {
+        self.dirty = Some(match self.dirty {
+            None => w,
+            Some(d) => [d[0].min(w[0]), d[1].min(w[1]), d[2].max(w[2]), d[3].max(w[3])],
+        });
     }
 
     pub fn config(&self) -> &CostmapConfig {
@@ -518,6 +535,16 @@ impl LayeredCostmap {
         self.master.reset_window(x0, y0, xn, yn);
         self.obstacles.update_costs(&self.cfg, &mut self.master, x0, y0, xn, yn);
         self.inflation.update_costs(&mut self.master, x0, y0, xn, yn);
+        // Inflation seeds up to R outside the window and writes up to R beyond its seeds.
+        let reach = 2 * self.inflation.cell_radius + 1;
+        let (sx, sy) = (self.master.size_x(), self.master.size_y());
+        let window = [x0.saturating_sub(reach), y0.saturating_sub(reach), (xn + reach).min(sx), (yn + reach).min(sy)];
+        if self.cfg.rolling_window {
+            // The origin may have moved: everything can differ.
+            self.mark_dirty([0, 0, sx, sy]);
+        } else {
+            self.mark_dirty(window);
+        }
     }
 }
 

@@ -6,5 +6,10 @@
 
 pub mod costmap;
 pub mod layers;
+pub mod local_goal;
+pub mod mapgrid;
+pub mod move_base;
 pub mod navfn;
+pub mod navigator;
 pub mod params;
+pub mod trajectory;

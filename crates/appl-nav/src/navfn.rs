@@ -38,6 +38,14 @@ pub struct NavFn {
     gradx: Vec<f32>,
     grady: Vec<f32>,
     pending: Vec<bool>,
+    /// navfn costs (`setCostmap` translation with an obstacle border), kept in sync with the
+    /// costmap through its dirty windows.
+    costarr: Vec<u8>,
+    /// `(robot cell, goal cell)` of the last successful propagation, valid while `costarr` is
+    /// unchanged: the plan is a pure function of the three, so it is reused.
+    cached: Option<(usize, usize)>,
+    /// Plans answered from the cache (statistics).
+    pub reused: u64,
     touched: Vec<u32>,
     cur: Vec<u32>,
     next: Vec<u32>,
@@ -59,7 +67,28 @@ impl NavFn {
             self.gradx = vec![0.0; nx * ny];
             self.grady = vec![0.0; nx * ny];
             self.pending = vec![false; nx * ny];
+            self.costarr = vec![COST_OBS; nx * ny];
             self.touched.clear();
+        }
+    }
+
+    /// Re-translates the costs inside `window` (`[x0, y0, xn, yn)`), border cells staying
+    /// obstacles; any actual change invalidates the cached plan.
+    fn sync_costs(&mut self, costmap: &Costmap2D, window: [usize; 4]) {
+        let (nx, ny) = (self.nx, self.ny);
+        let data = costmap.data();
+        let mut changed = false;
+        for y in window[1]..window[3] {
+            for x in window[0]..window[2] {
+                let k = y * nx + x;
+                let border = x == 0 || y == 0 || x + 1 == nx || y + 1 == ny;
+                let c = if border { COST_OBS } else { COST_LUT[data[k] as usize] };
+                changed |= self.costarr[k] != c;
+                self.costarr[k] = c;
+            }
+        }
+        if changed {
+            self.cached = None;
         }
     }
 
@@ -76,40 +105,64 @@ impl NavFn {
 
     /// `makePlan` from the robot position to `goal` (position + yaw). Writes `FREE` into the robot
     /// cell of `costmap` first, as NavfnROS does to the live global costmap **[quirk]**.
+    ///
+    /// `changed` is the window of `costmap` written since the previous call (`None`: nothing);
+    /// the first call on a map of a new size translates the whole map.
     pub fn make_plan(
         &mut self,
         costmap: &mut Costmap2D,
+        changed: Option<[usize; 4]>,
         robot: [f64; 2],
         goal: PlanPose,
     ) -> Result<Vec<PlanPose>, PlanError> {
         let (rx, ry) = costmap.world_to_map(robot[0], robot[1]).ok_or(PlanError::RobotOffMap)?;
         costmap.set_cost(rx, ry, FREE);
         let (nx, ny) = (costmap.size_x(), costmap.size_y());
+        let fresh = self.nx != nx || self.ny != ny;
         self.resize(nx, ny);
-        self.reset_touched();
+        if fresh {
+            self.sync_costs(costmap, [0, 0, nx, ny]);
+        } else if let Some(w) = changed {
+            self.sync_costs(costmap, w);
+        }
+        self.sync_costs(costmap, [rx, ry, rx + 1, ry + 1]);
         let (gx, gy) = costmap.world_to_map(goal[0], goal[1]).ok_or(PlanError::GoalOffMap)?;
-        let cost = Costs { data: costmap.data(), nx, ny };
-        // Set-up: seed the robot cell, push its four neighbours.
-        let robot_k = ry * nx + rx;
-        self.set_pot(robot_k, 0.0);
-        self.cur.clear();
-        self.next.clear();
-        self.over.clear();
-        for n in [robot_k as i64 + 1, robot_k as i64 - 1, robot_k as i64 - nx as i64, robot_k as i64 + nx as i64] {
-            push(&mut self.cur, &mut self.pending, &mut self.touched, &cost, n);
+        let key = (ry * nx + rx, gy * nx + gx);
+        if self.cached == Some(key) {
+            self.reused += 1;
+        } else {
+            self.cached = None;
+            self.reset_touched();
+            let costarr = std::mem::take(&mut self.costarr);
+            let result = self.plan_with(&Costs { costarr: &costarr, nx, ny }, key.0, key.1);
+            self.costarr = costarr;
+            result?;
+            self.cached = Some(key);
         }
-        let goal_k = gy * nx + gx;
-        self.propagate(&cost, goal_k);
-        if self.pot[goal_k] >= POT_HIGH {
-            return Err(PlanError::NoPotentialAtGoal);
-        }
-        self.calc_path(goal_k, robot_k, 4 * nx).ok_or(PlanError::PathExtraction)?;
         let (o, r) = (costmap.origin(), costmap.resolution());
         // Corner-referenced world points, reversed (robot first), yaw 0; then the goal pose.
         let mut plan: Vec<PlanPose> =
             self.path_cells.iter().rev().map(|p| [o[0] + p[0] as f64 * r, o[1] + p[1] as f64 * r, 0.0]).collect();
         plan.push(goal);
         Ok(plan)
+    }
+
+    fn plan_with(&mut self, cost: &Costs, robot_k: usize, goal_k: usize) -> Result<(), PlanError> {
+        let nx = self.nx as i64;
+        // Set-up: seed the robot cell, push its four neighbours.
+        self.set_pot(robot_k, 0.0);
+        self.cur.clear();
+        self.next.clear();
+        self.over.clear();
+        let r = robot_k as i64;
+        for n in [r + 1, r - 1, r - nx, r + nx] {
+            push(&mut self.cur, &mut self.pending, &mut self.touched, cost, n);
+        }
+        self.propagate(cost, goal_k);
+        if self.pot[goal_k] >= POT_HIGH {
+            return Err(PlanError::NoPotentialAtGoal);
+        }
+        self.calc_path(goal_k, robot_k, 4 * self.nx).ok_or(PlanError::PathExtraction)
     }
 
     /// Every write goes through here or `push`/`grad_cell`, which log the cell for the next reset
@@ -346,9 +399,9 @@ static COST_LUT: [u8; 256] = {
     lut
 };
 
-/// Navfn costs of a costmap, translated on access; the map border counts as an obstacle.
+/// The translated navfn costs.
 struct Costs<'a> {
-    data: &'a [u8],
+    costarr: &'a [u8],
     nx: usize,
     ny: usize,
 }
@@ -356,12 +409,7 @@ struct Costs<'a> {
 impl Costs<'_> {
     #[inline]
     fn at(&self, k: usize) -> u8 {
-        let (x, y) = (k % self.nx, k / self.nx);
-        if x == 0 || y == 0 || x + 1 == self.nx || y + 1 == self.ny {
-            COST_OBS
-        } else {
-            COST_LUT[self.data[k] as usize]
-        }
+        self.costarr[k]
     }
 }
 
@@ -394,7 +442,7 @@ mod tests {
         let mut map = open_map(40);
         let mut nf = NavFn::new();
         // Robot at the centre of cell (5, 20), goal at the centre of (30, 20).
-        let plan = nf.make_plan(&mut map, [0.275, 1.025], [1.525, 1.025, 0.3]).unwrap();
+        let plan = nf.make_plan(&mut map, None, [0.275, 1.025], [1.525, 1.025, 0.3]).unwrap();
         let first = plan[0];
         assert!((first[0] - 0.25).abs() < 1e-9 && (first[1] - 1.0).abs() < 1e-9, "{first:?}");
         assert_eq!(*plan.last().unwrap(), [1.525, 1.025, 0.3]);
@@ -416,7 +464,7 @@ mod tests {
             map.set_cost(20, y, LETHAL);
         }
         let mut nf = NavFn::new();
-        let plan = nf.make_plan(&mut map, [0.525, 1.025], [1.525, 1.025, 0.0]).unwrap();
+        let plan = nf.make_plan(&mut map, None, [0.525, 1.025], [1.525, 1.025, 0.0]).unwrap();
         // It must pass the wall's end (y ≥ 35 or y < 5 cells).
         let detour = plan.iter().any(|p| p[1] / 0.05 >= 34.0 || p[1] / 0.05 <= 5.0);
         assert!(detour);
@@ -427,7 +475,10 @@ mod tests {
         for y in 0..40 {
             map.set_cost(20, y, LETHAL);
         }
-        assert_eq!(nf.make_plan(&mut map, [0.525, 1.025], [1.525, 1.025, 0.0]), Err(PlanError::NoPotentialAtGoal));
+        assert_eq!(
+            nf.make_plan(&mut map, Some([20, 0, 21, 40]), [0.525, 1.025], [1.525, 1.025, 0.0]),
+            Err(PlanError::NoPotentialAtGoal)
+        );
     }
 
     #[test]
@@ -435,7 +486,7 @@ mod tests {
         let mut map = open_map(40);
         map.set_cost(5, 20, 200);
         let mut nf = NavFn::new();
-        nf.make_plan(&mut map, [0.275, 1.025], [1.525, 1.025, 0.0]).unwrap();
+        nf.make_plan(&mut map, None, [0.275, 1.025], [1.525, 1.025, 0.0]).unwrap();
         assert_eq!(map.cost(5, 20), FREE);
     }
 
@@ -446,12 +497,28 @@ mod tests {
             map.set_cost(30, y, 180);
         }
         let mut a = NavFn::new();
-        let p1 = a.make_plan(&mut map.clone(), [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
-        let _ = a.make_plan(&mut map.clone(), [2.0, 0.3], [0.3, 2.6, 0.0]).unwrap();
-        let p3 = a.make_plan(&mut map.clone(), [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
-        let fresh = NavFn::new().make_plan(&mut map.clone(), [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
+        let p1 = a.make_plan(&mut map.clone(), None, [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
+        let _ = a.make_plan(&mut map.clone(), None, [2.0, 0.3], [0.3, 2.6, 0.0]).unwrap();
+        let p3 = a.make_plan(&mut map.clone(), None, [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
+        let fresh = NavFn::new().make_plan(&mut map.clone(), None, [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
         assert_eq!(p1, p3);
         assert_eq!(p1, fresh);
+    }
+
+    #[test]
+    fn cached_plans_equal_fresh_ones_and_changes_invalidate_them() {
+        let mut map = open_map(60);
+        let mut nf = NavFn::new();
+        let a = nf.make_plan(&mut map, None, [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
+        let b = nf.make_plan(&mut map, Some([0, 0, 60, 60]), [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
+        assert_eq!((a.clone(), nf.reused), (b, 1));
+        for y in 10..50 {
+            map.set_cost(30, y, LETHAL);
+        }
+        let c = nf.make_plan(&mut map, Some([30, 10, 31, 50]), [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
+        assert_eq!(nf.reused, 1);
+        assert_ne!(a, c);
+        assert_eq!(c, NavFn::new().make_plan(&mut map.clone(), None, [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap());
     }
 
     #[test]

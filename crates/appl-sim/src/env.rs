@@ -307,14 +307,15 @@ impl Sim {
         Observation { time: self.time(), pose: self.pose, velocity: self.velocity, scan: self.scan.clone() }
     }
 
-    /// Advances one control period under `command`. Like `diff_drive_controller`, a command with
-    /// a non-finite component is ignored (the previous one stays in force). After the episode has
-    /// ended, the state no longer changes.
-    pub fn step(&mut self, command: Twist) -> Step {
+    /// Advances one control period. `command` is what was published on `cmd_vel` this period
+    /// (`None`: nothing, so the last command keeps ageing toward the 0.25 s timeout). Like
+    /// `diff_drive_controller`, a command with a non-finite component is ignored. After the episode
+    /// has ended, the state no longer changes.
+    pub fn step(&mut self, command: impl Into<Option<Twist>>) -> Step {
         if self.status.is_done() {
             return Step { observation: self.observation(), status: self.status };
         }
-        if command.is_finite() {
+        if let Some(command) = command.into().filter(Twist::is_finite) {
             self.command = command;
             self.command_substep = self.substep;
         }

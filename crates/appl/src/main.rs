@@ -3,6 +3,7 @@
 mod bench;
 mod commands;
 mod files;
+mod run;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -20,6 +21,8 @@ struct Cli {
 enum Command {
     /// Drive the Jackal through a world with the reference path follower, draw it, print the outcome.
     Simulate(commands::SimulateArgs),
+    /// Drive the navigation stack (move_base + navfn + DWA) with a parameter set over worlds × runs.
+    Run(run::RunArgs),
     /// Inspect and export worlds.
     #[command(subcommand)]
     Worlds(commands::WorldsCommand),
@@ -36,6 +39,7 @@ fn main() {
     let result = match cli.command {
         None => commands::simulate(&commands::SimulateArgs::default_job()),
         Some(Command::Simulate(args)) => commands::simulate(&args),
+        Some(Command::Run(args)) => run::run(&args),
         Some(Command::Worlds(cmd)) => commands::worlds(cmd),
         Some(Command::Scan(args)) => commands::scan(&args),
         Some(Command::Render(args)) => commands::render(&args),

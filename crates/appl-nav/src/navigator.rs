@@ -1,0 +1,182 @@
+//! The planner G(x; θ) as the learners see it, and the episode loop that couples it to the
+//! simulator.
+
+use crate::layers::LaserPoints;
+use crate::local_goal::local_goal_direction;
+use crate::move_base::{GoalStatus, MoveBase, NavConfig, Sensing};
+use crate::params::{ParamError, ParamSet};
+use crate::trajectory::Vel;
+use appl_sim::{EpisodeRecord, LaserConfig, Observation, Sim, Trace, TraceSample, Twist};
+use appl_world::{Pose2, World};
+
+/// What a parameter policy observes: the laser scan and the local goal direction.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NavObservation<'a> {
+    pub ranges: &'a [f32],
+    /// Local goal direction g, rad, robot frame (spec §7).
+    pub local_goal_direction: f64,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Odometry velocity (v m/s, w rad/s).
+    pub velocity: Twist,
+}
+
+/// A classical planner whose parameters can be switched while it drives.
+pub trait Planner {
+    /// Starts a navigation task: the robot is at `obs.pose`, the goal is the world's.
+    fn reset(&mut self, world: &World, obs: &Observation);
+    /// dynamic_reconfigure: adopt θ.
+    fn set_params(&mut self, params: &ParamSet) -> Result<(), ParamError>;
+    fn params(&self) -> &ParamSet;
+    /// One 50 ms controller period; the command published, if any.
+    fn step(&mut self, obs: &Observation) -> Option<Twist>;
+    /// The local goal direction for the current plan.
+    fn local_goal_direction(&self, obs: &Observation) -> f64;
+}
+
+/// move_base + navfn + TrajectoryPlannerROS in the `odom` frame of the robot's start pose.
+pub struct Navigator {
+    pub move_base: MoveBase,
+    laser: LaserConfig,
+    beam_angles: Vec<f64>,
+    odom_origin: Pose2,
+    goal_world: [f64; 2],
+    points: LaserPoints,
+}
+
+impl Navigator {
+    pub fn new(cfg: NavConfig, params: &ParamSet, laser: &LaserConfig) -> Result<Navigator, ParamError> {
+        Ok(Navigator {
+            move_base: MoveBase::new(cfg, params)?,
+            beam_angles: (0..laser.beams).map(|i| laser.beam_angle(i)).collect(),
+            laser: laser.clone(),
+            odom_origin: Pose2::new(0.0, 0.0, 0.0),
+            goal_world: [0.0, 0.0],
+            points: LaserPoints::default(),
+        })
+    }
+
+    /// World pose → odom pose.
+    pub fn to_odom(&self, p: &Pose2) -> [f64; 3] {
+        let o = self.odom_origin;
+        let (s, c) = o.yaw.sin_cos();
+        let (dx, dy) = (p.x - o.x, p.y - o.y);
+        [c * dx + s * dy, -s * dx + c * dy, appl_world::geometry::wrap_angle(p.yaw - o.yaw)]
+    }
+
+    /// Odom point → world point (for drawings).
+    pub fn to_world(&self, p: [f64; 2]) -> [f64; 2] {
+        self.odom_origin.transform(p)
+    }
+
+    fn project_scan(&mut self, obs: &Observation) {
+        let lp = self.to_odom(&obs.scan.laser_pose);
+        self.points.origin = [lp[0], lp[1]];
+        self.points.points.clear();
+        let (lo, hi) = (self.laser.range_min as f32, self.laser.range_max as f32);
+        for (r, a) in obs.scan.ranges.iter().zip(&self.beam_angles) {
+            // laser_geometry keeps finite returns inside the scan's range window.
+            if r.is_finite() && *r >= lo && *r < hi {
+                let (s, c) = (lp[2] + a).sin_cos();
+                let r = *r as f64;
+                self.points.points.push([lp[0] + r * c, lp[1] + r * s]);
+            }
+        }
+    }
+
+    /// The goal status of move_base.
+    pub fn goal_status(&self) -> GoalStatus {
+        self.move_base.goal_status()
+    }
+}
+
+impl Planner for Navigator {
+    fn reset(&mut self, world: &World, obs: &Observation) {
+        let params = self.move_base.params().clone();
+        let cfg = self.move_base.config().clone();
+        self.move_base = MoveBase::new(cfg, &params).expect("parameters were validated before");
+        self.odom_origin = obs.pose;
+        self.goal_world = world.protocol.goal;
+        let g = self.to_odom(&Pose2::new(world.protocol.goal[0], world.protocol.goal[1], 0.0));
+        // BARN's run.py sends the goal with identity orientation in the world frame.
+        self.move_base.set_goal([g[0], g[1], g[2]]);
+    }
+
+    fn set_params(&mut self, params: &ParamSet) -> Result<(), ParamError> {
+        self.move_base.set_params(params)
+    }
+
+    fn params(&self) -> &ParamSet {
+        self.move_base.params()
+    }
+
+    fn step(&mut self, obs: &Observation) -> Option<Twist> {
+        self.project_scan(obs);
+        let pose = self.to_odom(&obs.pose);
+        let sensing = Sensing { pose, vel: Vel { x: obs.velocity.v, y: 0.0, th: obs.velocity.w }, scan: &self.points };
+        self.move_base.tick(&sensing).map(|t| Twist::new(t.v, t.w))
+    }
+
+    fn local_goal_direction(&self, obs: &Observation) -> f64 {
+        let pose = self.to_odom(&obs.pose);
+        let g = self.to_odom(&Pose2::new(self.goal_world[0], self.goal_world[1], 0.0));
+        local_goal_direction(self.move_base.latest_plan(), pose, [g[0], g[1]])
+    }
+}
+
+/// How often a parameter policy is asked for θ: every 20 controller periods (1 Hz).
+pub const PARAM_PERIOD_TICKS: u64 = 20;
+
+/// The outcome of one episode.
+#[derive(Clone, Debug)]
+pub struct EpisodeOutcome {
+    pub record: EpisodeRecord,
+    pub trace: Option<Trace>,
+    /// Controller periods simulated.
+    pub ticks: u64,
+}
+
+/// Drives one episode: reset, then per tick `planner.step` → `sim.step`, asking `choose` for θ
+/// at 1 Hz (from t = 0). `choose` returning `None` keeps the current θ.
+pub fn run_episode(
+    world: &World,
+    sim: &mut Sim,
+    planner: &mut dyn Planner,
+    seed: u64,
+    method: &str,
+    record_trace: bool,
+    choose: &mut dyn FnMut(&NavObservation) -> Option<ParamSet>,
+) -> Result<EpisodeOutcome, ParamError> {
+    let mut obs = sim.reset(world, seed);
+    planner.reset(world, &obs);
+    let mut trace =
+        record_trace.then(|| Trace { world: world.name.clone(), seed, method: method.to_string(), ..Trace::default() });
+    let mut ticks = 0u64;
+    while !sim.status().is_done() {
+        if ticks.is_multiple_of(PARAM_PERIOD_TICKS) {
+            let nav_obs = NavObservation {
+                ranges: &obs.scan.ranges,
+                local_goal_direction: planner.local_goal_direction(&obs),
+                time: obs.time,
+                velocity: obs.velocity,
+            };
+            if let Some(theta) = choose(&nav_obs) {
+                planner.set_params(&theta)?;
+            }
+        }
+        if let Some(t) = trace.as_mut() {
+            t.samples.push(TraceSample::from_observation(&obs, Some(planner.params().name.clone())));
+        }
+        let cmd = planner.step(&obs);
+        obs = sim.step(cmd).observation;
+        ticks += 1;
+    }
+    if let Some(t) = trace.as_mut() {
+        t.samples.push(TraceSample::from_observation(&obs, Some(planner.params().name.clone())));
+    }
+    let record = sim.record();
+    if let Some(t) = trace.as_mut() {
+        t.record = Some(record.clone());
+    }
+    Ok(EpisodeOutcome { record, trace, ticks })
+}

@@ -1,0 +1,727 @@
+//! base_local_planner's TrajectoryPlanner with `dwa: true`, and the TrajectoryPlannerROS wrapper
+//! around it (spec §3.1–§3.2). This is the local planner APPLE tunes.
+
+use crate::costmap::{Costmap2D, LETHAL, NO_INFORMATION, column_fill, footprint_radii, line_cells, oriented_footprint};
+use crate::mapgrid::MapGrid;
+use crate::navfn::PlanPose;
+use appl_world::geometry::wrap_angle;
+use serde::{Deserialize, Serialize};
+
+/// Parameters in force for the Jackal (spec §3.2.1). The APPLE parameters are overwritten at
+/// 1 Hz through [`TrajectoryPlanner::reconfigure`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlannerConfig {
+    pub acc_lim_x: f64,
+    pub acc_lim_y: f64,
+    pub acc_lim_theta: f64,
+    pub max_vel_x: f64,
+    pub min_vel_x: f64,
+    pub max_vel_theta: f64,
+    pub min_vel_theta: f64,
+    pub min_in_place_vel_theta: f64,
+    /// `escape_vel`, m/s (negative: backwards).
+    pub escape_vel: f64,
+    pub sim_time: f64,
+    pub sim_granularity: f64,
+    pub angular_sim_granularity: f64,
+    pub vx_samples: usize,
+    pub vtheta_samples: usize,
+    pub path_distance_bias: f64,
+    pub goal_distance_bias: f64,
+    pub occdist_scale: f64,
+    pub heading_lookahead: f64,
+    pub oscillation_reset_dist: f64,
+    pub escape_reset_dist: f64,
+    pub escape_reset_theta: f64,
+    /// **[ambiguous]** whether `meter_scoring` multiplies the path and goal weights (not the
+    /// obstacle weight) by the resolution after each reconfigure (spec §3.2.11: the member is never
+    /// initialised). Default **false**, calibrated: applied, the obstacle term outweighs progress
+    /// 20× and Default DWA spins in place before ordinary BARN gaps (worlds 0 and 2 time out),
+    /// unlike every published Default DWA baseline; and the kinetic-era planner APPLE names
+    /// (`pdist_scale`) scaled all three weights alike, which ranks rollouts exactly as "not applied".
+    pub meter_scoring_applied: bool,
+    /// `1 / controller_frequency`, s.
+    pub sim_period: f64,
+    pub xy_goal_tolerance: f64,
+    pub yaw_goal_tolerance: f64,
+    pub latch_xy_goal_tolerance: bool,
+    pub prune_plan: bool,
+    /// TrajectoryPlannerROS's init-time `max_rotational_vel`, used only by rotate-to-goal
+    /// **[quirk]** (the Jackal does not set it: 1.0).
+    pub max_rotational_vel: f64,
+    pub rot_stopped_velocity: f64,
+    pub trans_stopped_velocity: f64,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            acc_lim_x: 10.0,
+            acc_lim_y: 2.5,
+            acc_lim_theta: 20.0,
+            max_vel_x: 0.5,
+            min_vel_x: 0.1,
+            max_vel_theta: 1.57,
+            min_vel_theta: -1.57,
+            min_in_place_vel_theta: 0.314,
+            escape_vel: -0.5,
+            sim_time: 2.0,
+            sim_granularity: 0.02,
+            angular_sim_granularity: 0.02,
+            vx_samples: 6,
+            vtheta_samples: 20,
+            path_distance_bias: 0.75,
+            goal_distance_bias: 1.0,
+            occdist_scale: 0.1,
+            heading_lookahead: 0.325,
+            oscillation_reset_dist: 0.05,
+            escape_reset_dist: 0.1,
+            escape_reset_theta: 0.1,
+            meter_scoring_applied: false,
+            sim_period: 0.05,
+            xy_goal_tolerance: 0.25,
+            yaw_goal_tolerance: 0.157,
+            latch_xy_goal_tolerance: false,
+            prune_plan: true,
+            max_rotational_vel: 1.0,
+            rot_stopped_velocity: 0.01,
+            trans_stopped_velocity: 0.01,
+        }
+    }
+}
+
+/// One rollout: the sample velocity, its cost (negative: invalid) and its points.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Trajectory {
+    pub xv: f64,
+    pub thetav: f64,
+    pub cost: f64,
+    pub points: Vec<[f64; 3]>,
+}
+
+/// Velocity state `(vx, vy, ω)`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Vel {
+    pub x: f64,
+    pub y: f64,
+    pub th: f64,
+}
+
+/// `TrajectoryPlanner`: sampling, rollouts, scoring, oscillation and escape state.
+#[derive(Clone, Debug)]
+pub struct TrajectoryPlanner {
+    pub cfg: PlannerConfig,
+    /// Weights in force after `reconfigure` (path/goal possibly × resolution).
+    pdist: f64,
+    gdist: f64,
+    footprint: Vec<[f64; 2]>,
+    path_map: MapGrid,
+    goal_map: MapGrid,
+    plan: Vec<PlanPose>,
+    final_goal: Option<[f64; 2]>,
+    rotating_left: bool,
+    rotating_right: bool,
+    stuck_left: bool,
+    stuck_right: bool,
+    prev: [f64; 2],
+    escaping: bool,
+    escape: [f64; 3],
+    /// The rollouts of the last `find_best_path`, for tests and drawings (off by default).
+    pub record_rollouts: bool,
+    pub rollouts: Vec<Trajectory>,
+    scratch: Trajectory,
+}
+
+impl TrajectoryPlanner {
+    pub fn new(cfg: PlannerConfig, footprint: Vec<[f64; 2]>, resolution: f64) -> Self {
+        let mut tp = Self {
+            pdist: 0.0,
+            gdist: 0.0,
+            footprint,
+            path_map: MapGrid::default(),
+            goal_map: MapGrid::default(),
+            plan: vec![],
+            final_goal: None,
+            rotating_left: false,
+            rotating_right: false,
+            stuck_left: false,
+            stuck_right: false,
+            prev: [0.0; 2],
+            escaping: false,
+            escape: [0.0; 3],
+            record_rollouts: false,
+            rollouts: vec![],
+            scratch: Trajectory::default(),
+            cfg: cfg.clone(),
+        };
+        tp.reconfigure(cfg, resolution);
+        tp
+    }
+
+    /// `reconfigure`: adopt a new configuration; meter scoring rescales the path and goal weights.
+    pub fn reconfigure(&mut self, cfg: PlannerConfig, resolution: f64) {
+        let scale = if cfg.meter_scoring_applied { resolution } else { 1.0 };
+        self.pdist = cfg.path_distance_bias * scale;
+        self.gdist = cfg.goal_distance_bias * scale;
+        self.cfg = cfg;
+    }
+
+    /// The weights in force: `(path, goal, occupancy)`.
+    pub fn weights(&self) -> (f64, f64, f64) {
+        (self.pdist, self.gdist, self.cfg.occdist_scale)
+    }
+
+    /// `updatePlan`: store the cropped plan and its last point as the final goal.
+    pub fn update_plan(&mut self, plan: &[PlanPose]) {
+        self.plan.clear();
+        self.plan.extend_from_slice(plan);
+        self.final_goal = plan.last().map(|p| [p[0], p[1]]);
+    }
+
+    /// The path and goal grids' values at a cell (tests and diagnostics).
+    pub fn grid_distances(&mut self, costmap: &Costmap2D, mx: usize, my: usize) -> (u32, u32) {
+        (self.path_map.distance(costmap, mx, my), self.goal_map.distance(costmap, mx, my))
+    }
+
+    /// `CostmapModel::footprintCost` of the oriented footprint: −1 for an off-map vertex or a
+    /// lethal outline cell, −2 for an unknown one, else the maximum outline cost.
+    pub fn footprint_cost(&self, costmap: &Costmap2D, x: f64, y: f64, th: f64) -> f64 {
+        footprint_cost(costmap, &self.footprint, x, y, th)
+    }
+
+    /// `findBestPath`: reset and rebuild the grids around `pose`, then choose among the samples.
+    pub fn find_best_path(&mut self, costmap: &Costmap2D, pose: [f64; 3], vel: Vel) -> Trajectory {
+        let (nx, ny) = (costmap.size_x(), costmap.size_y());
+        self.path_map.reset(nx, ny);
+        self.goal_map.reset(nx, ny);
+        for (x, y) in footprint_fill_cells(costmap, &self.footprint, pose) {
+            self.path_map.set_within_robot(x, y);
+        }
+        self.path_map.set_target_cells(costmap, &self.plan);
+        self.goal_map.set_local_goal(costmap, &self.plan);
+        self.rollouts.clear();
+        self.create_trajectories(costmap, pose, vel)
+    }
+
+    fn create_trajectories(&mut self, costmap: &Costmap2D, pose: [f64; 3], vel: Vel) -> Trajectory {
+        let c = self.cfg.clone();
+        let [x, y, theta] = pose;
+        let mut max_vel_x = c.max_vel_x;
+        if let Some(g) = self.final_goal {
+            max_vel_x = max_vel_x.min((g[0] - x).hypot(g[1] - y) / c.sim_time);
+        }
+        let h = c.sim_period; // dwa
+        let max_vx = max_vel_x.min(vel.x + c.acc_lim_x * h).max(c.min_vel_x);
+        let min_vx = c.min_vel_x.max(vel.x - c.acc_lim_x * h);
+        let max_vth = c.max_vel_theta.min(vel.th + c.acc_lim_theta * h);
+        let min_vth = c.min_vel_theta.max(vel.th - c.acc_lim_theta * h);
+        let dvx = (max_vx - min_vx) / (c.vx_samples as f64 - 1.0);
+        let dvth = (max_vth - min_vth) / (c.vtheta_samples as f64 - 1.0);
+        let mut best = Trajectory { cost: -1.0, ..Default::default() };
+        let better = |t: &Trajectory, best: &Trajectory| t.cost >= 0.0 && (t.cost < best.cost || best.cost < 0.0);
+
+        if !self.escaping {
+            let mut vx_samp = min_vx;
+            for _ in 0..c.vx_samples {
+                let t = self.generate(costmap, pose, vel, vx_samp, 0.0);
+                if better(&t, &best) {
+                    best = t;
+                }
+                let mut vth_samp = min_vth;
+                for _ in 0..c.vtheta_samples.saturating_sub(1) {
+                    let t = self.generate(costmap, pose, vel, vx_samp, vth_samp);
+                    if better(&t, &best) {
+                        best = t;
+                    }
+                    vth_samp += dvth;
+                }
+                vx_samp += dvx;
+            }
+        }
+
+        // In-place rotations toward open space (lookahead on the goal grid).
+        let mut vth_samp = min_vth;
+        let mut heading_dist = f64::MAX;
+        for _ in 0..c.vtheta_samples {
+            let limited = if vth_samp > 0.0 {
+                vth_samp.max(c.min_in_place_vel_theta)
+            } else {
+                vth_samp.min(-c.min_in_place_vel_theta)
+            };
+            let t = self.generate(costmap, pose, vel, 0.0, limited);
+            if t.cost >= 0.0 && (t.cost <= best.cost || best.cost < 0.0) && (vth_samp > dvth || vth_samp < -dvth) {
+                let end = *t.points.last().expect("valid rollouts have points");
+                let xr = end[0] + c.heading_lookahead * end[2].cos();
+                let yr = end[1] + c.heading_lookahead * end[2].sin();
+                if let Some((cx, cy)) = costmap.world_to_map(xr, yr) {
+                    let ahead = self.goal_map.distance(costmap, cx, cy) as f64;
+                    if ahead < heading_dist {
+                        // Reproduced literally, including the left/right naming swap **[quirk]**.
+                        if vth_samp < 0.0 && !self.stuck_left {
+                            best = t;
+                            heading_dist = ahead;
+                        } else if vth_samp > 0.0 && !self.stuck_right {
+                            best = t;
+                            heading_dist = ahead;
+                        }
+                    }
+                }
+            }
+            vth_samp += dvth;
+        }
+
+        if best.cost >= 0.0 {
+            if best.xv <= 0.0 {
+                if best.thetav < 0.0 {
+                    if self.rotating_right {
+                        self.stuck_right = true;
+                    }
+                    self.rotating_right = true;
+                } else if best.thetav > 0.0 {
+                    if self.rotating_left {
+                        self.stuck_left = true;
+                    }
+                    self.rotating_left = true;
+                }
+                self.prev = [x, y];
+            }
+            self.reset_oscillation_flags_if_moved(x, y);
+            self.leave_escape_if_moved(x, y, theta);
+            return best;
+        }
+
+        // Escape: back up blindly, whatever the cost.
+        let mut best = self.generate(costmap, pose, vel, c.escape_vel, 0.0);
+        self.reset_oscillation_flags_if_moved(x, y);
+        if !self.escaping && best.cost > -2.0 {
+            self.escape = [x, y, theta];
+            self.escaping = true;
+        }
+        self.leave_escape_if_moved(x, y, theta);
+        if best.cost == -1.0 {
+            best.cost = 1.0; // "we'll allow moving backwards slowly even when the static map shows it as blocked"
+        }
+        best
+    }
+
+    fn reset_oscillation_flags_if_moved(&mut self, x: f64, y: f64) {
+        if (x - self.prev[0]).hypot(y - self.prev[1]) > self.cfg.oscillation_reset_dist {
+            self.rotating_left = false;
+            self.rotating_right = false;
+            self.stuck_left = false;
+            self.stuck_right = false;
+        }
+    }
+
+    fn leave_escape_if_moved(&mut self, x: f64, y: f64, theta: f64) {
+        let d = (x - self.escape[0]).hypot(y - self.escape[1]);
+        if d > self.cfg.escape_reset_dist || wrap_angle(theta - self.escape[2]).abs() > self.cfg.escape_reset_theta {
+            self.escaping = false;
+        }
+    }
+
+    /// `generateTrajectory` for sample `(vx_samp, 0, vth_samp)` from `pose` at velocity `vel`.
+    pub fn generate(
+        &mut self,
+        costmap: &Costmap2D,
+        pose: [f64; 3],
+        vel: Vel,
+        vx_samp: f64,
+        vth_samp: f64,
+    ) -> Trajectory {
+        let c = &self.cfg;
+        let vmag = vx_samp.abs(); // hypot(vx, 0)
+        // [quirk] the angular term is not multiplied by sim_time.
+        let mut num_steps =
+            ((vmag * c.sim_time / c.sim_granularity).max(vth_samp.abs() / c.angular_sim_granularity) + 0.5) as i64;
+        if num_steps == 0 {
+            num_steps = 1;
+        }
+        let dt = c.sim_time / num_steps as f64;
+        let impossible = self.path_map.obstacle_costs();
+        let mut traj = std::mem::take(&mut self.scratch);
+        traj.points.clear();
+        traj.xv = vx_samp;
+        traj.thetav = vth_samp;
+        traj.cost = -1.0;
+        let [mut x, mut y, mut th] = pose;
+        let (mut vx, mut vy, mut vth) = (vel.x, vel.y, vel.th);
+        let (mut path_dist, mut goal_dist, mut occ) = (0.0f64, 0.0f64, 0.0f64);
+        let (acc_x, acc_y, acc_th) = (c.acc_lim_x, c.acc_lim_y, c.acc_lim_theta);
+        let (pdist, gdist, odist) = (self.pdist, self.gdist, c.occdist_scale);
+        let mut valid = true;
+        for _ in 0..num_steps {
+            let Some((cx, cy)) = costmap.world_to_map(x, y) else {
+                traj.cost = -1.0;
+                valid = false;
+                break;
+            };
+            let fc = footprint_cost(costmap, &self.footprint, x, y, th);
+            if fc < 0.0 {
+                traj.cost = -1.0;
+                valid = false;
+                break;
+            }
+            occ = occ.max(fc).max(costmap.cost(cx, cy) as f64);
+            let p = self.path_map.distance(costmap, cx, cy);
+            let g = self.goal_map.distance(costmap, cx, cy);
+            if impossible <= g || impossible <= p {
+                traj.cost = -2.0;
+                valid = false;
+                break;
+            }
+            path_dist = p as f64;
+            goal_dist = g as f64;
+            traj.points.push([x, y, th]);
+            vx = ramp(vx_samp, vx, acc_x, dt);
+            vy = ramp(0.0, vy, acc_y, dt);
+            vth = ramp(vth_samp, vth, acc_th, dt);
+            x += (vx * th.cos() + vy * (std::f64::consts::FRAC_PI_2 + th).cos()) * dt;
+            y += (vx * th.sin() + vy * (std::f64::consts::FRAC_PI_2 + th).sin()) * dt;
+            th += vth * dt;
+        }
+        if valid {
+            traj.cost = pdist * path_dist + gdist * goal_dist + odist * occ;
+        }
+        if self.record_rollouts {
+            self.rollouts.push(traj.clone());
+        }
+        let out = traj.clone();
+        self.scratch = traj;
+        out
+    }
+
+    /// `checkTrajectory`: is the rollout of this sample valid (cost ≥ 0)?
+    pub fn check_trajectory(&mut self, costmap: &Costmap2D, pose: [f64; 3], vel: Vel, vx: f64, vth: f64) -> bool {
+        self.generate(costmap, pose, vel, vx, vth).cost >= 0.0
+    }
+}
+
+/// `computeNewVelocity`: move `vi` toward `vg` by at most `a·dt`.
+#[inline]
+fn ramp(vg: f64, vi: f64, a: f64, dt: f64) -> f64 {
+    if vg - vi >= 0.0 { vg.min(vi + a * dt) } else { vg.max(vi - a * dt) }
+}
+
+/// `CostmapModel::footprintCost` (spec §3.1.3). Allocation-free: it runs for every rollout step.
+pub fn footprint_cost(costmap: &Costmap2D, footprint: &[[f64; 2]], x: f64, y: f64, th: f64) -> f64 {
+    let Some((cx, cy)) = costmap.world_to_map(x, y) else { return -1.0 };
+    let n = footprint.len();
+    if n < 3 {
+        return match costmap.cost(cx, cy) {
+            NO_INFORMATION => -2.0,
+            LETHAL | crate::costmap::INSCRIBED => -1.0,
+            v => v as f64,
+        };
+    }
+    let (s, c) = th.sin_cos();
+    let vertex = |p: &[f64; 2]| costmap.world_to_map(x + p[0] * c - p[1] * s, y + p[0] * s + p[1] * c);
+    let Some(first) = vertex(&footprint[0]) else { return -1.0 };
+    let mut a = first;
+    let mut best = 0u8;
+    for i in 0..n {
+        let b = if i + 1 < n {
+            match vertex(&footprint[i + 1]) {
+                Some(b) => b,
+                None => return -1.0,
+            }
+        } else {
+            first
+        };
+        let mut failure = 0.0;
+        line_cells(a.0 as i64, a.1 as i64, b.0 as i64, b.1 as i64, |cx, cy| {
+            match costmap.cost(cx as usize, cy as usize) {
+                NO_INFORMATION => {
+                    failure = -2.0;
+                    false
+                }
+                LETHAL => {
+                    failure = -1.0;
+                    false
+                }
+                v => {
+                    best = best.max(v);
+                    true
+                }
+            }
+        });
+        if failure < 0.0 {
+            return failure;
+        }
+        a = b;
+    }
+    best as f64
+}
+
+/// `FootprintHelper::getFootprintCells(…, fill = true)`: outline with its own Bresenham, then the
+/// column fill that stops short of each column's maximum y.
+pub fn footprint_fill_cells(costmap: &Costmap2D, footprint: &[[f64; 2]], pose: [f64; 3]) -> Vec<(usize, usize)> {
+    let pts = oriented_footprint(footprint, pose[0], pose[1], pose[2]);
+    let mut cells = Vec::new();
+    if pts.len() <= 1 {
+        if let Some(c) = costmap.world_to_map(pose[0], pose[1]) {
+            cells.push(c);
+        }
+        return cells;
+    }
+    let n = pts.len();
+    for i in 0..n {
+        let (a, b) = (pts[i], pts[(i + 1) % n]);
+        let (Some(a), Some(b)) = (costmap.world_to_map(a[0], a[1]), costmap.world_to_map(b[0], b[1])) else {
+            return cells; // partial list, as in the C++
+        };
+        line_cells(a.0 as i64, a.1 as i64, b.0 as i64, b.1 as i64, |x, y| {
+            cells.push((x as usize, y as usize));
+            true
+        });
+    }
+    column_fill(&mut cells, false);
+    cells
+}
+
+/// The TrajectoryPlannerROS wrapper: plan handling, goal behaviour, and the planner itself.
+#[derive(Clone, Debug)]
+pub struct LocalPlanner {
+    pub tp: TrajectoryPlanner,
+    global_plan: Vec<PlanPose>,
+    reached_goal: bool,
+    xy_tolerance_latch: bool,
+    rotating_to_goal: bool,
+    /// The plan as cropped in the last cycle (for the local goal direction and drawings).
+    pub transformed_plan: Vec<PlanPose>,
+    pub inscribed_radius: f64,
+}
+
+/// The command a cycle produced.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Command {
+    pub ok: bool,
+    pub vel: Vel,
+}
+
+impl LocalPlanner {
+    pub fn new(cfg: PlannerConfig, footprint: Vec<[f64; 2]>, resolution: f64) -> Self {
+        let (inscribed_radius, _) = footprint_radii(&footprint);
+        Self {
+            tp: TrajectoryPlanner::new(cfg, footprint, resolution),
+            global_plan: vec![],
+            reached_goal: false,
+            xy_tolerance_latch: false,
+            rotating_to_goal: false,
+            transformed_plan: vec![],
+            inscribed_radius,
+        }
+    }
+
+    /// `setPlan`: a new global plan clears the goal flags.
+    pub fn set_plan(&mut self, plan: &[PlanPose]) -> bool {
+        self.global_plan = plan.to_vec();
+        self.xy_tolerance_latch = false;
+        self.reached_goal = false;
+        true
+    }
+
+    pub fn is_goal_reached(&self) -> bool {
+        self.reached_goal
+    }
+
+    /// `computeVelocityCommands` at robot `pose` with odometry `vel`.
+    pub fn compute_velocity_commands(&mut self, costmap: &Costmap2D, pose: [f64; 3], vel: Vel) -> Command {
+        let zero = Command { ok: false, vel: Vel::default() };
+        if !transform_global_plan(&self.global_plan, pose, costmap, &mut self.transformed_plan) {
+            return zero;
+        }
+        if self.tp.cfg.prune_plan {
+            prune_plan(pose, &mut self.transformed_plan, &mut self.global_plan);
+        }
+        let Some(&goal) = self.transformed_plan.last() else { return zero };
+        let c = self.tp.cfg.clone();
+        if self.xy_tolerance_latch || (goal[0] - pose[0]).hypot(goal[1] - pose[1]) <= c.xy_goal_tolerance {
+            if c.latch_xy_goal_tolerance {
+                self.xy_tolerance_latch = true;
+            }
+            let angle = wrap_angle(goal[2] - pose[2]);
+            if angle.abs() <= c.yaw_goal_tolerance {
+                self.rotating_to_goal = false;
+                self.xy_tolerance_latch = false;
+                self.reached_goal = true;
+                return Command { ok: true, vel: Vel::default() };
+            }
+            let plan = self.transformed_plan.clone();
+            self.tp.update_plan(&plan);
+            self.tp.find_best_path(costmap, pose, vel);
+            let stopped = vel.th.abs() <= c.rot_stopped_velocity
+                && vel.x.abs() <= c.trans_stopped_velocity
+                && vel.y.abs() <= c.trans_stopped_velocity;
+            if !self.rotating_to_goal && !stopped {
+                // stopWithAccLimits
+                let slow = |v: f64, a: f64| v.signum() * (v.abs() - a * c.sim_period).max(0.0);
+                let cmd =
+                    Vel { x: slow(vel.x, c.acc_lim_x), y: slow(vel.y, c.acc_lim_y), th: slow(vel.th, c.acc_lim_theta) };
+                if self.tp.check_trajectory(costmap, pose, vel, cmd.x, cmd.th) {
+                    return Command { ok: true, vel: cmd };
+                }
+                return zero;
+            }
+            self.rotating_to_goal = true;
+            // rotateToGoal, with the init-time max_rotational_vel [quirk].
+            let (max_th, min_th, min_in_place) =
+                (c.max_rotational_vel, -c.max_rotational_vel, c.min_in_place_vel_theta);
+            let clamp_band =
+                |w: f64| if w > 0.0 { max_th.min(min_in_place.max(w)) } else { min_th.max((-min_in_place).min(w)) };
+            let mut w = clamp_band(angle);
+            let (max_acc, min_acc) =
+                (vel.th.abs() + c.acc_lim_theta * c.sim_period, vel.th.abs() - c.acc_lim_theta * c.sim_period);
+            w = w.signum() * w.abs().max(min_acc).min(max_acc);
+            let max_speed_to_stop = (2.0 * c.acc_lim_theta * angle.abs()).sqrt();
+            w = w.signum() * max_speed_to_stop.min(w.abs());
+            w = clamp_band(w);
+            if self.tp.check_trajectory(costmap, pose, vel, 0.0, w) {
+                return Command { ok: true, vel: Vel { x: 0.0, y: 0.0, th: w } };
+            }
+            return zero;
+        }
+        let plan = self.transformed_plan.clone();
+        self.tp.update_plan(&plan);
+        let best = self.tp.find_best_path(costmap, pose, vel);
+        if best.cost < 0.0 {
+            return zero;
+        }
+        Command { ok: true, vel: Vel { x: best.xv, y: 0.0, th: best.thetav } }
+    }
+}
+
+/// `transformGlobalPlan` (identity transform: both costmaps are in `odom`): from the first point
+/// within half the local map's size, while the previously emitted point was within it.
+pub fn transform_global_plan(plan: &[PlanPose], pose: [f64; 3], costmap: &Costmap2D, out: &mut Vec<PlanPose>) -> bool {
+    out.clear();
+    if plan.is_empty() {
+        return false;
+    }
+    let threshold = (costmap.size_x() as f64 * costmap.resolution() / 2.0)
+        .max(costmap.size_y() as f64 * costmap.resolution() / 2.0);
+    let sq_threshold = threshold * threshold;
+    let sq = |p: &PlanPose| (pose[0] - p[0]).powi(2) + (pose[1] - p[1]).powi(2);
+    let mut i = 0;
+    let mut sq_dist = 0.0;
+    while i < plan.len() {
+        sq_dist = sq(&plan[i]);
+        if sq_dist <= sq_threshold {
+            break;
+        }
+        i += 1;
+    }
+    while i < plan.len() && sq_dist <= sq_threshold {
+        out.push(plan[i]);
+        sq_dist = sq(&plan[i]);
+        i += 1;
+    }
+    true
+}
+
+/// `prunePlan`: drop points (from both plans, in lockstep) until one lies within 1 m.
+pub fn prune_plan(pose: [f64; 3], plan: &mut Vec<PlanPose>, global: &mut Vec<PlanPose>) {
+    let keep_from =
+        plan.iter().position(|p| (pose[0] - p[0]).powi(2) + (pose[1] - p[1]).powi(2) < 1.0).unwrap_or(plan.len());
+    plan.drain(..keep_from);
+    let n = keep_from.min(global.len());
+    global.drain(..n);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::costmap::{FREE, pad_footprint};
+
+    fn jackal_footprint() -> Vec<[f64; 2]> {
+        pad_footprint(&[[-0.21, -0.165], [-0.21, 0.165], [0.21, 0.165], [0.21, -0.165]], 0.1)
+    }
+
+    fn open_costmap() -> Costmap2D {
+        Costmap2D::new(200, 200, 0.05, [-4.9875 + 0.0125, -4.975], FREE)
+    }
+
+    fn straight_plan() -> Vec<PlanPose> {
+        (0..=80).map(|i| [i as f64 * 0.05, 0.0, 0.0]).collect()
+    }
+
+    #[test]
+    fn sample_set_from_rest_is_the_specs_worked_example() {
+        let map = open_costmap();
+        let mut tp = TrajectoryPlanner::new(PlannerConfig::default(), jackal_footprint(), 0.05);
+        tp.update_plan(&straight_plan());
+        tp.record_rollouts = true;
+        tp.find_best_path(&map, [0.0, 0.0, 0.0], Vel::default());
+        // 6 speeds × (straight + 19 angular) forward rollouts, then 20 in-place rotations.
+        assert_eq!(tp.rollouts.len(), 120 + 20);
+        let speeds: Vec<f64> = tp.rollouts[..120].iter().step_by(20).map(|t| t.xv).collect();
+        for (s, e) in speeds.iter().zip([0.10, 0.18, 0.26, 0.34, 0.42, 0.50]) {
+            assert!((s - e).abs() < 1e-9, "{speeds:?}");
+        }
+        let omegas: Vec<f64> = tp.rollouts[1..20].iter().map(|t| t.thetav).collect();
+        assert!((omegas[0] + 1.0).abs() < 1e-12);
+        assert!((omegas[18] - (-1.0 + 18.0 * 2.0 / 19.0)).abs() < 1e-9); // +0.895; +1.0 is never tried
+        // Trajectory point counts: 0.5 m/s straight → 50 steps; 0.1 m/s straight → 10.
+        let straight_fast = &tp.rollouts[100];
+        assert_eq!((straight_fast.xv, straight_fast.thetav), (0.5, 0.0));
+        assert_eq!(straight_fast.points.len(), 50);
+        assert_eq!(tp.rollouts[0].points.len(), 10);
+        // In place: magnitudes raised to min_in_place_vel_theta; ω = 1.0 → trunc(50.5) = 50 steps.
+        let last = &tp.rollouts[139];
+        assert!((last.thetav - 1.0).abs() < 1e-9 && last.xv == 0.0);
+        assert_eq!(last.points.len(), 50);
+    }
+
+    #[test]
+    fn on_an_open_straight_plan_the_planner_drives_forward_fast() {
+        let map = open_costmap();
+        let mut lp = LocalPlanner::new(PlannerConfig::default(), jackal_footprint(), 0.05);
+        lp.set_plan(&straight_plan());
+        let cmd = lp.compute_velocity_commands(&map, [0.0, 0.0, 0.0], Vel::default());
+        assert!(cmd.ok);
+        // From rest the window allows up to 0.5 m/s (10 m/s² × 0.05 s); straight ahead is best.
+        assert!((cmd.vel.x - 0.5).abs() < 1e-9, "{cmd:?}");
+        assert_eq!(cmd.vel.th, 0.0);
+    }
+
+    #[test]
+    fn meter_scoring_scales_path_and_goal_weights_only() {
+        let cfg = PlannerConfig { meter_scoring_applied: true, ..Default::default() };
+        let tp = TrajectoryPlanner::new(cfg, jackal_footprint(), 0.05);
+        let (p, g, o) = tp.weights();
+        assert!((p - 0.0375).abs() < 1e-12 && (g - 0.05).abs() < 1e-12 && o == 0.1);
+        let tp = TrajectoryPlanner::new(PlannerConfig::default(), jackal_footprint(), 0.05);
+        assert_eq!(tp.weights(), (0.75, 1.0, 0.1));
+    }
+
+    #[test]
+    fn footprint_cost_is_outline_only() {
+        let mut map = open_costmap();
+        let fp = jackal_footprint();
+        let (cx, cy) = map.world_to_map(0.0, 0.0).unwrap();
+        map.set_cost(cx, cy, LETHAL); // under the robot centre: not on the outline
+        assert_eq!(footprint_cost(&map, &fp, 0.0, 0.0, 0.0), 0.0);
+        let (ex, ey) = map.world_to_map(0.31, 0.0).unwrap();
+        map.set_cost(ex, ey, 200);
+        assert_eq!(footprint_cost(&map, &fp, 0.0, 0.0, 0.0), 200.0);
+        map.set_cost(ex, ey, LETHAL);
+        assert_eq!(footprint_cost(&map, &fp, 0.0, 0.0, 0.0), -1.0);
+        map.set_cost(ex, ey, NO_INFORMATION);
+        assert_eq!(footprint_cost(&map, &fp, 0.0, 0.0, 0.0), -2.0);
+    }
+
+    #[test]
+    fn crop_includes_the_first_point_past_the_circle_and_prune_drops_passed_points() {
+        let map = open_costmap();
+        let plan: Vec<PlanPose> = (0..200).map(|i| [-2.0 + i as f64 * 0.05, 0.0, 0.0]).collect();
+        let mut out = vec![];
+        assert!(transform_global_plan(&plan, [0.0, 0.0, 0.0], &map, &mut out));
+        // Threshold 5.0 m: x from −2.0 to 5.0, plus the first point past it (5.05).
+        assert!((out.last().unwrap()[0] - 5.05).abs() < 1e-9, "{:?}", out.last());
+        let mut global = plan.clone();
+        prune_plan([0.0, 0.0, 0.0], &mut out, &mut global);
+        assert!((out[0][0] + 0.95).abs() < 1e-9, "{:?}", out[0]);
+        assert_eq!(global.len(), plan.len() - 21);
+    }
+}

@@ -1,0 +1,211 @@
+//! `appl run`: drive the navigation stack with a fixed parameter set over worlds × runs, in
+//! parallel, with results identical to a single-threaded run.
+
+use crate::files::write_atomic;
+use anyhow::{Context, Result, bail};
+use appl_nav::move_base::NavConfig;
+use appl_nav::navigator::{Navigator, run_episode};
+use appl_nav::params::ParamSet;
+use appl_sim::{EpisodeRecord, Sim, SimConfig};
+use appl_world::World;
+use appl_world::seed::{derive, label};
+use appl_world::spec::WorldSpec;
+use clap::Args;
+use rayon::prelude::*;
+use std::path::PathBuf;
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// World spec(s), e.g. barn:test, barn:0..10, ca:0..5.
+    #[arg(long, default_value = "barn:test")]
+    pub world: String,
+    /// Parameter set: default, theta1..theta7, a library name, key=value,… or a .toml/.json file.
+    #[arg(long, default_value = "default")]
+    pub params: String,
+    /// Runs per world.
+    #[arg(long, default_value_t = 1)]
+    pub runs: u64,
+    /// Base seed; run r in world w uses a seed derived from (seed, w, r).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print one JSON line per run, then a summary line.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write the BARN harness's per-run lines: `world success collided timeout time nav_metric`.
+    #[arg(long)]
+    pub barn_out: Option<PathBuf>,
+    /// Write the trajectory of the (single) run for `appl render --trace`.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Laser and actuation noise (`off` makes every run of a world identical).
+    #[arg(long, value_enum, default_value = "on")]
+    pub noise: crate::commands::Switch,
+}
+
+/// One run's line.
+#[derive(serde::Serialize)]
+pub struct RunLine {
+    pub world: String,
+    pub method: String,
+    pub run: u64,
+    #[serde(flatten)]
+    pub record: EpisodeRecord,
+    pub plans: u64,
+    pub plan_failures: u64,
+    pub recoveries: u64,
+    pub goal_status: appl_nav::move_base::GoalStatus,
+}
+
+/// The seed of run `run` in `world` (the same for every method).
+pub fn run_seed(base: u64, world: &World, run: u64) -> u64 {
+    derive(base, &[label(&world.name), run])
+}
+
+/// Runs one episode with fixed θ.
+pub fn run_fixed(
+    world: &World,
+    sim_cfg: &SimConfig,
+    params: &ParamSet,
+    seed: u64,
+    trace: bool,
+) -> Result<(RunLine, Option<appl_sim::Trace>)> {
+    let mut sim = Sim::new(sim_cfg.clone())?;
+    let mut nav = Navigator::new(NavConfig::default(), params, &sim_cfg.laser)?;
+    let out = run_episode(world, &mut sim, &mut nav, seed, &params.name, trace, &mut |_| None)?;
+    let mb = &nav.move_base;
+    let line = RunLine {
+        world: world.name.clone(),
+        method: params.name.clone(),
+        run: 0,
+        record: out.record,
+        plans: mb.plans_made,
+        plan_failures: mb.plans_failed,
+        recoveries: mb.recoveries_run,
+        goal_status: mb.goal_status(),
+    };
+    Ok((line, out.trace))
+}
+
+#[derive(serde::Serialize, Default)]
+pub struct Summary {
+    pub method: String,
+    pub runs: usize,
+    pub success_rate: f64,
+    pub collision_rate: f64,
+    pub timeout_rate: f64,
+    /// Mean traversal time over successful runs, s.
+    pub mean_time_success_s: f64,
+    /// Mean traversal time with failures counted at the time limit (100 s), s.
+    pub mean_time_fail_as_limit_s: f64,
+    pub mean_nav_metric: f64,
+}
+
+pub fn summarize(method: &str, lines: &[RunLine]) -> Summary {
+    let n = lines.len().max(1) as f64;
+    let ok: Vec<&RunLine> = lines.iter().filter(|l| l.record.success).collect();
+    Summary {
+        method: method.to_string(),
+        runs: lines.len(),
+        success_rate: ok.len() as f64 / n,
+        collision_rate: lines.iter().filter(|l| l.record.collided).count() as f64 / n,
+        timeout_rate: lines.iter().filter(|l| l.record.timeout).count() as f64 / n,
+        mean_time_success_s: ok.iter().map(|l| l.record.time_s).sum::<f64>() / ok.len().max(1) as f64,
+        mean_time_fail_as_limit_s: lines
+            .iter()
+            .map(|l| if l.record.success { l.record.time_s } else { 100.0 })
+            .sum::<f64>()
+            / n,
+        mean_nav_metric: lines.iter().map(|l| l.record.nav_metric).sum::<f64>() / n,
+    }
+}
+
+pub fn run(args: &RunArgs) -> Result<()> {
+    let spec: WorldSpec = args.world.parse()?;
+    let worlds = spec.load()?;
+    let params = ParamSet::parse(&args.params).with_context(|| format!("--params {}", args.params))?;
+    if args.runs == 0 {
+        bail!("--runs must be at least 1");
+    }
+    let jobs: Vec<(usize, u64)> = (0..worlds.len()).flat_map(|w| (0..args.runs).map(move |r| (w, r))).collect();
+    if args.trace.is_some() && jobs.len() != 1 {
+        bail!("--trace records one run: give one world and --runs 1 (got {} runs)", jobs.len());
+    }
+    let sim_cfg = crate::commands::sim_config(args.noise);
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if threads == 0 {
+        bail!("--threads must be at least 1");
+    }
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let want_trace = args.trace.is_some();
+    let results: Vec<Result<(RunLine, Option<appl_sim::Trace>)>> = pool.install(|| {
+        jobs.par_iter()
+            .map(|&(w, r)| {
+                let world = &worlds[w];
+                let (mut line, trace) = run_fixed(world, &sim_cfg, &params, run_seed(args.seed, world, r), want_trace)?;
+                line.run = r;
+                Ok((line, trace))
+            })
+            .collect()
+    });
+    let mut lines = Vec::with_capacity(results.len());
+    let mut trace = None;
+    for r in results {
+        let (line, t) = r?;
+        trace = trace.or(t);
+        lines.push(line);
+    }
+    let summary = summarize(&params.name, &lines);
+    if args.json {
+        for l in &lines {
+            println!("{}", serde_json::to_string(l)?);
+        }
+        println!("{}", serde_json::to_string(&serde_json::json!({ "summary": summary }))?);
+    } else {
+        for l in &lines {
+            let outcome = if l.record.success {
+                "success"
+            } else if l.record.collided {
+                "collision"
+            } else {
+                "timeout"
+            };
+            println!(
+                "{:<10} run {:>2}  {:<9} {:>6.2} s  {:>5.2} m  score {:.4}",
+                l.world, l.run, outcome, l.record.time_s, l.record.path_length_m, l.record.nav_metric
+            );
+        }
+        println!(
+            "{}: {} runs, success {:.1}%, collision {:.1}%, timeout {:.1}%, mean time (successes) {:.2} s, mean score {:.4}",
+            summary.method,
+            summary.runs,
+            100.0 * summary.success_rate,
+            100.0 * summary.collision_rate,
+            100.0 * summary.timeout_rate,
+            summary.mean_time_success_s,
+            summary.mean_nav_metric
+        );
+    }
+    if let Some(path) = &args.barn_out {
+        let mut text = String::new();
+        for l in &lines {
+            let world = l.world.strip_prefix("barn:").unwrap_or(&l.world);
+            text += &format!(
+                "{} {} {} {} {:.4} {:.4}\n",
+                world,
+                l.record.success as u8,
+                l.record.collided as u8,
+                l.record.timeout as u8,
+                l.record.time_s,
+                l.record.nav_metric
+            );
+        }
+        write_atomic(path, text.as_bytes())?;
+    }
+    if let (Some(path), Some(trace)) = (&args.trace, trace) {
+        write_atomic(path, &serde_json::to_vec(&trace)?)?;
+    }
+    Ok(())
+}

@@ -24,6 +24,16 @@ pub struct MapGrid {
     pub goal: Option<[f64; 2]>,
 }
 
+/// How the distance fields are evaluated.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Evaluation {
+    /// Run the search only as far as queries need (same values).
+    #[default]
+    Lazy,
+    /// Run the whole search up front, as ROS does (reference for equivalence tests).
+    Eager,
+}
+
 impl MapGrid {
     /// `obstacleCosts`: the value of a cell that is an obstacle (the cell count N).
     pub fn obstacle_costs(&self) -> u32 {

@@ -45,6 +45,9 @@ pub struct NavConfig {
     pub planner_latency_ticks: u32,
     /// rotate_recovery's own settings (read once from TrajectoryPlannerROS's namespace).
     pub rotate_recovery: RotateRecoveryConfig,
+    /// Switch off the exact speed-ups (navfn plan reuse and incremental cost translation, lazy
+    /// distance fields) to run the straightforward computation; results are identical (tested).
+    pub reference_mode: bool,
 }
 
 /// rotate_recovery parameters.
@@ -92,6 +95,7 @@ impl Default for NavConfig {
             goal_check_before_new_plan: false,
             planner_latency_ticks: 0,
             rotate_recovery: RotateRecoveryConfig::default(),
+            reference_mode: false,
         }
     }
 }
@@ -191,7 +195,12 @@ impl MoveBase {
         let (r_in, _) = footprint_radii(&padded);
         let local = LayeredCostmap::new(cfg.local_costmap.clone(), padded.clone(), r_in);
         let global = LayeredCostmap::new(cfg.global_costmap.clone(), padded.clone(), r_in);
-        let local_planner = LocalPlanner::new(cfg.planner.clone(), padded, cfg.local_costmap.resolution);
+        let mut local_planner = LocalPlanner::new(cfg.planner.clone(), padded, cfg.local_costmap.resolution);
+        let mut navfn = NavFn::new();
+        if cfg.reference_mode {
+            navfn.reference = true;
+            local_planner.tp.grid_evaluation = crate::mapgrid::Evaluation::Eager;
+        }
         let mut recoveries = vec![Recovery::ConservativeReset];
         if cfg.clearing_rotation_allowed {
             recoveries.push(Recovery::Rotate);
@@ -203,7 +212,7 @@ impl MoveBase {
         let mut mb = MoveBase {
             local,
             global,
-            navfn: NavFn::new(),
+            navfn,
             local_planner,
             goal: [0.0; 3],
             tick: 0,

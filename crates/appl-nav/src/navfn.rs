@@ -12,6 +12,8 @@ const COST_OBS: u8 = 254;
 const POT_HIGH: f32 = 1.0e10;
 const PRIORITY_BUF_SIZE: usize = 10_000;
 const PRI_INC: f32 = 2.0 * COST_NEUTRAL as f32;
+/// navfn's own truncated literal, not `FRAC_1_SQRT_2`: the potentials depend on it.
+#[allow(clippy::approx_constant)]
 const INVSQRT2: f64 = 0.707106781;
 const PATH_STEP: f32 = 0.5;
 
@@ -46,6 +48,9 @@ pub struct NavFn {
     cached: Option<(usize, usize)>,
     /// Plans answered from the cache (statistics).
     pub reused: u64,
+    /// Straightforward mode for equivalence tests: translate the whole map, reset every array and
+    /// propagate afresh on every call, as navfn does.
+    pub reference: bool,
     touched: Vec<u32>,
     cur: Vec<u32>,
     next: Vec<u32>,
@@ -118,8 +123,15 @@ impl NavFn {
         let (rx, ry) = costmap.world_to_map(robot[0], robot[1]).ok_or(PlanError::RobotOffMap)?;
         costmap.set_cost(rx, ry, FREE);
         let (nx, ny) = (costmap.size_x(), costmap.size_y());
-        let fresh = self.nx != nx || self.ny != ny;
+        let fresh = self.nx != nx || self.ny != ny || self.reference;
         self.resize(nx, ny);
+        if self.reference {
+            self.cached = None;
+            self.pot.fill(POT_HIGH);
+            self.gradx.fill(0.0);
+            self.grady.fill(0.0);
+            self.pending.fill(false);
+        }
         if fresh {
             self.sync_costs(costmap, [0, 0, nx, ny]);
         } else if let Some(w) = changed {

@@ -21,6 +21,17 @@ pub struct NavObservation<'a> {
     pub velocity: Twist,
 }
 
+/// The phases of one controller period, reported to [`Navigator::step_with`]'s hook as each
+/// one ends (a benchmark reads its clock there; the library itself never does).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    ScanProjection,
+    LocalCostmap,
+    GlobalCostmap,
+    GlobalPlanner,
+    Controller,
+}
+
 /// A classical planner whose parameters can be switched while it drives.
 pub trait Planner {
     /// Starts a navigation task: the robot is at `obs.pose`, the goal is the world's.
@@ -88,6 +99,24 @@ impl Navigator {
     pub fn goal_status(&self) -> GoalStatus {
         self.move_base.goal_status()
     }
+
+    /// [`Planner::step`], calling `hook` at the end of each phase.
+    pub fn step_with(&mut self, obs: &Observation, hook: &mut dyn FnMut(Phase)) -> Option<Twist> {
+        self.project_scan(obs);
+        hook(Phase::ScanProjection);
+        let pose = self.to_odom(&obs.pose);
+        let sensing = Sensing { pose, vel: Vel { x: obs.velocity.v, y: 0.0, th: obs.velocity.w }, scan: &self.points };
+        let mb = &mut self.move_base;
+        mb.update_local_costmap(&sensing);
+        hook(Phase::LocalCostmap);
+        mb.update_global_costmap(&sensing);
+        hook(Phase::GlobalCostmap);
+        mb.planner_phase(&sensing);
+        hook(Phase::GlobalPlanner);
+        let cmd = mb.control_phase(&sensing);
+        hook(Phase::Controller);
+        cmd.map(|t| Twist::new(t.v, t.w))
+    }
 }
 
 impl Planner for Navigator {
@@ -111,10 +140,7 @@ impl Planner for Navigator {
     }
 
     fn step(&mut self, obs: &Observation) -> Option<Twist> {
-        self.project_scan(obs);
-        let pose = self.to_odom(&obs.pose);
-        let sensing = Sensing { pose, vel: Vel { x: obs.velocity.v, y: 0.0, th: obs.velocity.w }, scan: &self.points };
-        self.move_base.tick(&sensing).map(|t| Twist::new(t.v, t.w))
+        self.step_with(obs, &mut |_| {})
     }
 
     fn local_goal_direction(&self, obs: &Observation) -> f64 {

@@ -27,7 +27,8 @@ pub struct ParamSpec {
     pub doc: &'static str,
 }
 
-/// The 8 parameters in θ order.
+/// The 8 parameters in θ order. (Table 1 writes π as 3.14.)
+#[allow(clippy::approx_constant)]
 pub const PARAMS: [ParamSpec; DIM] = [
     ParamSpec {
         name: "max_vel_x",
@@ -231,10 +232,10 @@ impl ParamSet {
         if text == "default" {
             return Ok(Self::default_dwa());
         }
-        if let Some(k) = text.strip_prefix("theta").and_then(|n| n.parse::<usize>().ok()) {
-            if (1..=LIBRARY.len()).contains(&k) {
-                return Ok(Self::library(k - 1));
-            }
+        if let Some(k) = text.strip_prefix("theta").and_then(|n| n.parse::<usize>().ok())
+            && (1..=LIBRARY.len()).contains(&k)
+        {
+            return Ok(Self::library(k - 1));
         }
         if let Some(k) = LIBRARY.iter().position(|(n, _)| *n == text) {
             return Ok(Self::library(k));

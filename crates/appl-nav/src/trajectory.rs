@@ -129,6 +129,8 @@ pub struct TrajectoryPlanner {
     escape: [f64; 3],
     /// The rollouts of the last `find_best_path`, for tests and drawings (off by default).
     pub record_rollouts: bool,
+    /// Lazy (default) or eager distance fields.
+    pub grid_evaluation: crate::mapgrid::Evaluation,
     pub rollouts: Vec<Trajectory>,
     scratch: Trajectory,
 }
@@ -151,6 +153,7 @@ impl TrajectoryPlanner {
             escaping: false,
             escape: [0.0; 3],
             record_rollouts: false,
+            grid_evaluation: Default::default(),
             rollouts: vec![],
             scratch: Trajectory::default(),
             cfg: cfg.clone(),
@@ -200,6 +203,10 @@ impl TrajectoryPlanner {
         }
         self.path_map.set_target_cells(costmap, &self.plan);
         self.goal_map.set_local_goal(costmap, &self.plan);
+        if self.grid_evaluation == crate::mapgrid::Evaluation::Eager {
+            self.path_map.compute_all(costmap);
+            self.goal_map.compute_all(costmap);
+        }
         self.rollouts.clear();
         self.create_trajectories(costmap, pose, vel)
     }
@@ -257,11 +264,9 @@ impl TrajectoryPlanner {
                 if let Some((cx, cy)) = costmap.world_to_map(xr, yr) {
                     let ahead = self.goal_map.distance(costmap, cx, cy) as f64;
                     if ahead < heading_dist {
-                        // Reproduced literally, including the left/right naming swap **[quirk]**.
-                        if vth_samp < 0.0 && !self.stuck_left {
-                            best = t;
-                            heading_dist = ahead;
-                        } else if vth_samp > 0.0 && !self.stuck_right {
+                        // Reproduced literally, including the left/right naming swap **[quirk]**:
+                        // a right turn (ω < 0) is refused by `stuck_left`, a left turn by `stuck_right`.
+                        if (vth_samp < 0.0 && !self.stuck_left) || (vth_samp > 0.0 && !self.stuck_right) {
                             best = t;
                             heading_dist = ahead;
                         }

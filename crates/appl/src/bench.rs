@@ -1,6 +1,9 @@
 //! `appl bench`: timings of the simulator's hot paths, single-threaded.
 
 use anyhow::Result;
+use appl_nav::move_base::NavConfig;
+use appl_nav::navigator::{Navigator, Phase, Planner};
+use appl_nav::params::ParamSet;
 use appl_sim::{FollowConfig, PathFollower, Sim, SimConfig};
 use appl_world::Pose2;
 use appl_world::spec::WorldSpec;
@@ -32,7 +35,24 @@ struct Report {
     sim_steps_timed: usize,
     /// Simulated seconds per wall second of the simulator alone.
     sim_realtime_factor: f64,
+    /// Whole stack (simulator + move_base + navfn + DWA) with θ1, simulated seconds per wall second.
+    realtime_factor: f64,
+    /// Mean cost per 50 ms tick of each part of the whole-stack runs, µs.
+    per_tick_us: PartCosts,
+    stack_ticks_timed: u64,
+    stack_success_rate: f64,
     build_profile: &'static str,
+}
+
+#[derive(serde::Serialize, Default)]
+struct PartCosts {
+    /// `Sim::step`: physics, collision checks and the laser scan.
+    sim_and_laser: f64,
+    scan_projection: f64,
+    local_costmap: f64,
+    global_costmap: f64,
+    navfn: f64,
+    dwa_and_move_base: f64,
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
@@ -91,6 +111,48 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         }
         step_best = step_best.min(wall * 1e6 / steps as f64);
     }
+    // The whole stack with θ1, one episode per world, phases timed at their boundaries.
+    let sim_cfg = SimConfig::default();
+    let mut sim = Sim::new(sim_cfg.clone())?;
+    let mut nav = Navigator::new(NavConfig::default(), &ParamSet::default_dwa(), &sim_cfg.laser)?;
+    let mut parts = PartCosts::default();
+    let (mut ticks, mut stack_seconds, mut successes) = (0u64, 0.0, 0usize);
+    let stack_t0 = Instant::now();
+    for (k, w) in worlds.iter().enumerate() {
+        let mut obs = sim.reset(w, k as u64);
+        nav.reset(w, &obs);
+        while !sim.status().is_done() {
+            let mut last = Instant::now();
+            let cmd = nav.step_with(&obs, &mut |phase| {
+                let now = Instant::now();
+                let dt = (now - last).as_secs_f64();
+                last = now;
+                match phase {
+                    Phase::ScanProjection => parts.scan_projection += dt,
+                    Phase::LocalCostmap => parts.local_costmap += dt,
+                    Phase::GlobalCostmap => parts.global_costmap += dt,
+                    Phase::GlobalPlanner => parts.navfn += dt,
+                    Phase::Controller => parts.dwa_and_move_base += dt,
+                }
+            });
+            let t0 = Instant::now();
+            obs = sim.step(cmd).observation;
+            parts.sim_and_laser += t0.elapsed().as_secs_f64();
+            ticks += 1;
+        }
+        successes += sim.record().success as usize;
+        stack_seconds += sim.time();
+    }
+    let stack_wall = stack_t0.elapsed().as_secs_f64();
+    let per = 1e6 / ticks.max(1) as f64;
+    let per_tick_us = PartCosts {
+        sim_and_laser: parts.sim_and_laser * per,
+        scan_projection: parts.scan_projection * per,
+        local_costmap: parts.local_costmap * per,
+        global_costmap: parts.global_costmap * per,
+        navfn: parts.navfn * per,
+        dwa_and_move_base: parts.dwa_and_move_base * per,
+    };
     let report = Report {
         worlds: worlds.len(),
         scan_us: scan_best,
@@ -98,6 +160,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         sim_step_us: step_best,
         sim_steps_timed: steps,
         sim_realtime_factor: sim_seconds / (step_best * 1e-6 * steps as f64),
+        realtime_factor: stack_seconds / stack_wall,
+        per_tick_us,
+        stack_ticks_timed: ticks,
+        stack_success_rate: successes as f64 / worlds.len().max(1) as f64,
         build_profile: if cfg!(debug_assertions) { "debug" } else { "release" },
     };
     if args.json {
@@ -107,6 +173,17 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         println!("720-beam scan         {:.2} µs  ({} scans)", report.scan_us, report.scans_timed);
         println!("simulator step (50 ms) {:.2} µs  ({} steps)", report.sim_step_us, report.sim_steps_timed);
         println!("simulator alone       {:.0}× real time", report.sim_realtime_factor);
+        let p = &report.per_tick_us;
+        println!(
+            "whole stack (θ1)      {:.1}× real time over {} ticks, success {:.0}%",
+            report.realtime_factor,
+            report.stack_ticks_timed,
+            100.0 * report.stack_success_rate
+        );
+        println!(
+            "  per 50 ms tick, µs: sim+laser {:.1} · scan projection {:.1} · local costmap {:.1} · global costmap {:.1} · navfn {:.1} · DWA+move_base {:.1}",
+            p.sim_and_laser, p.scan_projection, p.local_costmap, p.global_costmap, p.navfn, p.dwa_and_move_base
+        );
         if cfg!(debug_assertions) {
             println!("(debug build: use `cargo run --release -- bench` for real figures)");
         }

@@ -37,6 +37,30 @@ fn parse_one_world(spec: &str) -> Result<World> {
     Ok(worlds.remove(0))
 }
 
+/// The built-in main job: Default DWA (θ1) through barn:0, outcome printed, drawing and trace in
+/// `appl-results/`.
+pub fn main_job() -> Result<()> {
+    let world = World::barn(0)?;
+    let params = appl_nav::params::ParamSet::default_dwa();
+    let sim_cfg = SimConfig::default();
+    let seed = crate::run::run_seed(0, &world, 0);
+    let (line, trace) = crate::run::run_fixed(&world, &sim_cfg, &params, seed, true)?;
+    let trace = trace.expect("trace requested");
+    let dir = crate::default_results_dir();
+    let (png, json) = (dir.join("run-barn-0.png"), dir.join("run-barn-0.trace.json"));
+    write_atomic(&json, &serde_json::to_vec(&trace)?)?;
+    draw(&world, Some(&trace), &png)?;
+    let r = &line.record;
+    let outcome = if r.success { "reached the goal" } else if r.collided { "collided" } else { "timed out" };
+    println!(
+        "{}: Default DWA (move_base + navfn + TrajectoryPlanner, θ1) {outcome} after {:.2} s, driving {:.2} m; BARN score {:.4}",
+        r.world, r.time_s, r.path_length_m, r.nav_metric
+    );
+    println!("drawing: {}\ntrace:   {}", png.display(), json.display());
+    println!("next: `appl run --world barn:test --runs 10` for the 50 test worlds, `appl --help` for everything");
+    Ok(())
+}
+
 #[derive(Args)]
 pub struct SimulateArgs {
     /// World spec: barn:N, ca:SEED, or a .npy/.json file (one world).
@@ -60,22 +84,6 @@ pub struct SimulateArgs {
     /// Print the episode record as one JSON line instead of text.
     #[arg(long)]
     pub json: bool,
-}
-
-impl SimulateArgs {
-    /// The built-in main job: barn:0 with default noise, drawing and trace in `appl-results/`.
-    pub fn default_job() -> Self {
-        let dir = crate::default_results_dir();
-        Self {
-            world: "barn:0".into(),
-            seed: 0,
-            noise: Switch::On,
-            speed: 0.5,
-            out: Some(dir.join("simulate-barn-0.png")),
-            trace: Some(dir.join("simulate-barn-0.trace.json")),
-            json: false,
-        }
-    }
 }
 
 /// Runs one episode with the reference path follower; returns its trace.

@@ -9,7 +9,8 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 /// appl: adaptive planner parameter learning from evaluative feedback, on a fast BARN Jackal
-/// simulator. Without a subcommand it runs the main job on built-in defaults (`appl simulate`).
+/// simulator. Without a subcommand it runs the main job on built-in defaults: the navigation
+/// stack with Default DWA (θ1) through BARN world 0, drawn into `appl-results/`.
 #[derive(Parser)]
 #[command(name = "appl", version, about, long_about = None)]
 struct Cli {
@@ -37,7 +38,7 @@ enum Command {
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => commands::simulate(&commands::SimulateArgs::default_job()),
+        None => commands::main_job(),
         Some(Command::Simulate(args)) => commands::simulate(&args),
         Some(Command::Run(args)) => run::run(&args),
         Some(Command::Worlds(cmd)) => commands::worlds(cmd),

@@ -165,3 +165,62 @@ fn exported_worlds_load_back_as_files() {
     assert_eq!(a["occupied_fraction"], b["occupied_fraction"]);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn run_prints_one_json_line_per_run_identical_for_any_thread_count() {
+    let dir = temp_dir("run");
+    let barn = dir.join("barn.txt");
+    let run = |threads: &str| {
+        let out = appl(&[
+            "run",
+            "--world",
+            "barn:1,barn:5",
+            "--params",
+            "default",
+            "--runs",
+            "2",
+            "--seed",
+            "4",
+            "--json",
+            "--threads",
+            threads,
+            "--barn-out",
+            barn.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        stdout(&out)
+    };
+    let one = run("1");
+    assert_eq!(one, run("2"), "results must not depend on the thread count");
+    let lines: Vec<serde_json::Value> = one.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 5, "4 runs and a summary");
+    for l in &lines[..4] {
+        for key in
+            ["world", "method", "seed", "success", "collided", "timeout", "time_s", "path_length_m", "nav_metric"]
+        {
+            assert!(!l[key].is_null(), "{key} missing in {l}");
+        }
+        assert_eq!(l["method"], "theta1");
+    }
+    assert_ne!(lines[0]["seed"], lines[1]["seed"], "each run has its own seed");
+    assert_eq!(lines[4]["summary"]["runs"], 4);
+    let barn_lines = std::fs::read_to_string(&barn).unwrap();
+    let first: Vec<&str> = barn_lines.lines().next().unwrap().split(' ').collect();
+    assert_eq!(first.len(), 6);
+    assert_eq!(first[0], "1");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn run_rejects_bad_parameters_naming_the_field() {
+    for (params, needle) in [
+        ("max_vel_x=nan", "max_vel_x"),
+        ("vx_samples=0", "vx_samples"),
+        ("speed=2", "unknown parameter `speed`"),
+        ("theta9", "unknown parameter set"),
+    ] {
+        let out = appl(&["run", "--world", "barn:1", "--params", params]);
+        assert!(!out.status.success());
+        assert!(stderr(&out).contains(needle), "{params}: {}", stderr(&out));
+    }
+}

@@ -1,0 +1,145 @@
+//! The navigation stack driving the simulated Jackal: behaviour users rely on.
+
+use appl_nav::costmap::{Costmap2D, FREE, LETHAL, pad_footprint};
+use appl_nav::move_base::NavConfig;
+use appl_nav::navigator::{Navigator, Planner, run_episode};
+use appl_nav::params::ParamSet;
+use appl_nav::trajectory::{PlannerConfig, TrajectoryPlanner, Vel, footprint_cost};
+use appl_sim::{Sim, SimConfig};
+use appl_world::World;
+use rand::{Rng, SeedableRng};
+
+fn episode(
+    world: &World,
+    params: &ParamSet,
+    cfg: NavConfig,
+    sim_cfg: SimConfig,
+    seed: u64,
+) -> (appl_sim::EpisodeRecord, appl_sim::Trace) {
+    let mut sim = Sim::new(sim_cfg.clone()).unwrap();
+    let mut nav = Navigator::new(cfg, params, &sim_cfg.laser).unwrap();
+    let out = run_episode(world, &mut sim, &mut nav, seed, &params.name, true, &mut |_| None).unwrap();
+    (out.record, out.trace.unwrap())
+}
+
+#[test]
+fn default_dwa_reaches_the_goal_in_easy_barn_worlds() {
+    for i in [1, 5, 9] {
+        let w = World::barn(i).unwrap();
+        let (rec, _) = episode(&w, &ParamSet::default_dwa(), NavConfig::default(), SimConfig::noiseless(), 0);
+        assert!(rec.success, "barn:{i}: {rec:?}");
+        // 0.5 m/s top speed over a ≥ 9 m route: never faster than 18 s; and not absurdly slow.
+        assert!(rec.time_s > 17.0 && rec.time_s < 45.0, "barn:{i}: {rec:?}");
+    }
+}
+
+#[test]
+fn open_space_parameters_drive_faster_than_the_default_in_open_worlds() {
+    let w = World::barn(5).unwrap();
+    let (default, _) = episode(&w, &ParamSet::default_dwa(), NavConfig::default(), SimConfig::noiseless(), 0);
+    let (fast, _) = episode(&w, &ParamSet::parse("theta4").unwrap(), NavConfig::default(), SimConfig::noiseless(), 0);
+    assert!(default.success);
+    if fast.success {
+        assert!(fast.time_s < default.time_s, "θ4 {fast:?} vs θ1 {default:?}");
+    }
+}
+
+#[test]
+fn speed_ups_are_exact_the_straightforward_stack_drives_the_same_run() {
+    let w = World::barn(17).unwrap();
+    let params = ParamSet::default_dwa();
+    let (fast, fast_trace) = episode(&w, &params, NavConfig::default(), SimConfig::default(), 3);
+    let reference = NavConfig { reference_mode: true, ..NavConfig::default() };
+    let (slow, slow_trace) = episode(&w, &params, reference, SimConfig::default(), 3);
+    assert_eq!(fast, slow);
+    assert_eq!(fast_trace.samples, slow_trace.samples);
+}
+
+#[test]
+fn runs_are_deterministic_in_the_seed() {
+    let w = World::barn(42).unwrap();
+    let p = ParamSet::default_dwa();
+    let a = episode(&w, &p, NavConfig::default(), SimConfig::default(), 1).1;
+    let b = episode(&w, &p, NavConfig::default(), SimConfig::default(), 1).1;
+    let c = episode(&w, &p, NavConfig::default(), SimConfig::default(), 2).1;
+    assert_eq!(a.samples, b.samples);
+    assert_ne!(a.samples, c.samples);
+}
+
+#[test]
+fn switching_parameters_while_driving_takes_effect_and_is_recorded() {
+    let w = World::barn(5).unwrap();
+    let sim_cfg = SimConfig::noiseless();
+    let mut sim = Sim::new(sim_cfg.clone()).unwrap();
+    let mut nav = Navigator::new(NavConfig::default(), &ParamSet::default_dwa(), &sim_cfg.laser).unwrap();
+    let fast = ParamSet::parse("max_vel_x=1.5,inflation_radius=0.5").unwrap();
+    let mut calls = 0;
+    let out = run_episode(&w, &mut sim, &mut nav, 0, "switch", true, &mut |obs| {
+        calls += 1;
+        assert!(obs.local_goal_direction.is_finite());
+        (obs.time >= 3.0).then(|| fast.clone())
+    })
+    .unwrap();
+    let trace = out.trace.unwrap();
+    assert_eq!(calls as u64, out.ticks.div_ceil(20), "asked once per 20 ticks (1 Hz), from t = 0");
+    assert!(out.record.success, "{:?}", out.record);
+    assert_eq!(trace.samples[0].params.as_deref(), Some("theta1"));
+    assert_eq!(trace.samples.last().unwrap().params.as_deref(), Some("custom"));
+    let top = trace.samples.iter().map(|s| s.v).fold(0.0, f64::max);
+    assert!(top > 0.6, "faster than θ1 allows after the switch: {top}");
+    // Both costmaps were re-inflated with the new radius: a lethal cell now has cost ≥ 1 half a
+    // metre away in the local costmap.
+    assert_eq!(nav.move_base.local.config().inflation_radius, 0.5);
+    assert_eq!(nav.move_base.global.config().inflation_radius, 0.5);
+}
+
+#[test]
+fn bad_parameters_are_rejected_with_the_field_named() {
+    let sim_cfg = SimConfig::noiseless();
+    let mut nav = Navigator::new(NavConfig::default(), &ParamSet::default_dwa(), &sim_cfg.laser).unwrap();
+    let mut bad = ParamSet::default_dwa();
+    bad.values[3] = f64::NAN;
+    let e = nav.set_params(&bad).unwrap_err().to_string();
+    assert!(e.contains("vtheta_samples"), "{e}");
+    bad.values[3] = 20.0;
+    bad.values[7] = -0.1;
+    assert!(nav.set_params(&bad).unwrap_err().to_string().contains("inflation_radius"));
+    assert_eq!(nav.params().name, "theta1", "a rejected set changes nothing");
+}
+
+#[test]
+fn the_chosen_rollout_never_touches_lethal_cost() {
+    // Property: on random clutter, from random poses and velocities, whenever the planner returns
+    // a forward or rotation trajectory (not the blind escape), no pose of it has a lethal outline.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let fp = pad_footprint(&[[-0.21, -0.165], [-0.21, 0.165], [0.21, 0.165], [0.21, -0.165]], 0.1);
+    let plan: Vec<[f64; 3]> = (0..120).map(|i| [i as f64 * 0.05, 0.0, 0.0]).collect();
+    let mut checked = 0;
+    for case in 0..300 {
+        let mut map = Costmap2D::new(200, 200, 0.05, [-5.0, -5.0], FREE);
+        for _ in 0..rng.random_range(5..60) {
+            let (x, y) = (rng.random_range(0..200), rng.random_range(0..200));
+            for dx in 0..3 {
+                for dy in 0..3 {
+                    map.set_cost((x + dx).min(199), (y + dy).min(199), LETHAL);
+                }
+            }
+        }
+        let mut tp = TrajectoryPlanner::new(PlannerConfig::default(), fp.clone(), 0.05);
+        tp.update_plan(&plan);
+        let pose = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-3.1..3.1)];
+        if footprint_cost(&map, &fp, pose[0], pose[1], pose[2]) < 0.0 {
+            continue; // already in contact: only the escape can apply
+        }
+        let vel = Vel { x: rng.random_range(0.0..0.5), y: 0.0, th: rng.random_range(-1.0..1.0) };
+        let best = tp.find_best_path(&map, pose, vel);
+        if best.cost < 0.0 || best.xv < 0.0 {
+            continue; // no valid trajectory, or the blind escape
+        }
+        for p in &best.points {
+            assert!(footprint_cost(&map, &fp, p[0], p[1], p[2]) >= 0.0, "case {case}: pose {p:?} of {best:?}");
+        }
+        checked += 1;
+    }
+    assert!(checked > 150, "only {checked} cases exercised");
+}

@@ -150,6 +150,10 @@ impl Planner for Navigator {
     }
 }
 
+fn sample(obs: &Observation, params: &ParamSet) -> TraceSample {
+    TraceSample { theta: Some(params.values.to_vec()), ..TraceSample::from_observation(obs, Some(params.name.clone())) }
+}
+
 /// How often a parameter policy is asked for θ: every 20 controller periods (1 Hz).
 pub const PARAM_PERIOD_TICKS: u64 = 20;
 
@@ -191,14 +195,14 @@ pub fn run_episode(
             }
         }
         if let Some(t) = trace.as_mut() {
-            t.samples.push(TraceSample::from_observation(&obs, Some(planner.params().name.clone())));
+            t.samples.push(sample(&obs, planner.params()));
         }
         let cmd = planner.step(&obs);
         obs = sim.step(cmd).observation;
         ticks += 1;
     }
     if let Some(t) = trace.as_mut() {
-        t.samples.push(TraceSample::from_observation(&obs, Some(planner.params().name.clone())));
+        t.samples.push(sample(&obs, planner.params()));
     }
     let record = sim.record();
     if let Some(t) = trace.as_mut() {

@@ -679,6 +679,31 @@ mod tests {
     }
 
     #[test]
+    fn rollout_cost_is_weighted_path_goal_and_obstacle_terms_at_the_last_point() {
+        let mut map = open_costmap();
+        // A graded obstacle cost along the robot's left side, touched by the footprint outline.
+        for x in 0..200 {
+            map.set_cost(x, 104, 120); // y ∈ [0.225, 0.275): the outline edge at y = +0.265
+        }
+        let mut tp = TrajectoryPlanner::new(PlannerConfig::default(), jackal_footprint(), 0.05);
+        let plan = straight_plan(); // to x = 4.0 m; its last cell is the local goal
+        tp.update_plan(&plan);
+        tp.record_rollouts = true;
+        tp.find_best_path(&map, [0.0, 0.0, 0.0], Vel::default());
+        let straight = tp.rollouts[100].clone(); // 0.5 m/s, ω = 0
+        let last = *straight.points.last().unwrap();
+        let (cx, cy) = map.world_to_map(last[0], last[1]).unwrap();
+        let (gx, gy) = map.world_to_map(4.0, 0.0).unwrap();
+        // On an obstacle-free line the hop distance is the Manhattan distance; the rollout is on the plan.
+        let goal_hops = (gx.abs_diff(cx) + gy.abs_diff(cy)) as f64;
+        let (p, g) = tp.grid_distances(&map, cx, cy);
+        assert_eq!((p, g as f64), (0, goal_hops));
+        // The outline edge at y = +0.265 lies in row 104; the maximum obstacle cost is 120.
+        let expected = 0.75 * 0.0 + 1.0 * goal_hops + 0.1 * 120.0;
+        assert!((straight.cost - expected).abs() < 1e-9, "{} vs {expected}", straight.cost);
+    }
+
+    #[test]
     fn on_an_open_straight_plan_the_planner_drives_forward_fast() {
         let map = open_costmap();
         let mut lp = LocalPlanner::new(PlannerConfig::default(), jackal_footprint(), 0.05);

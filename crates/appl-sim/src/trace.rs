@@ -18,11 +18,15 @@ pub struct TraceSample {
     /// Name of the parameter set in force, when a planner records one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub params: Option<String>,
+    /// The parameter values in force (θ), when a planner records them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta: Option<Vec<f64>>,
 }
 
 impl TraceSample {
     pub fn from_observation(obs: &Observation, params: Option<String>) -> Self {
         Self {
+            theta: None,
             t: obs.time,
             x: obs.pose.x,
             y: obs.pose.y,

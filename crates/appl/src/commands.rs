@@ -51,7 +51,13 @@ pub fn main_job() -> Result<()> {
     write_atomic(&json, &serde_json::to_vec(&trace)?)?;
     draw(&world, Some(&trace), &png)?;
     let r = &line.record;
-    let outcome = if r.success { "reached the goal" } else if r.collided { "collided" } else { "timed out" };
+    let outcome = if r.success {
+        "reached the goal"
+    } else if r.collided {
+        "collided"
+    } else {
+        "timed out"
+    };
     println!(
         "{}: Default DWA (move_base + navfn + TrajectoryPlanner, θ1) {outcome} after {:.2} s, driving {:.2} m; BARN score {:.4}",
         r.world, r.time_s, r.path_length_m, r.nav_metric

@@ -200,6 +200,7 @@ impl MoveBase {
         if cfg.reference_mode {
             navfn.reference = true;
             local_planner.tp.grid_evaluation = crate::mapgrid::Evaluation::Eager;
+            local_planner.tp.use_clearance = false;
         }
         let mut recoveries = vec![Recovery::ConservativeReset];
         if cfg.clearing_rotation_allowed {

@@ -131,12 +131,21 @@ pub struct TrajectoryPlanner {
     pub record_rollouts: bool,
     /// Lazy (default) or eager distance fields.
     pub grid_evaluation: crate::mapgrid::Evaluation,
+    /// Skip the outline walk where no non-free cell is near (exact; off in reference mode).
+    pub use_clearance: bool,
+    /// Chebyshev distance (cells, capped at 255) from each local-costmap cell to the nearest cell
+    /// with a non-zero cost, rebuilt by `find_best_path`.
+    clearance: Vec<u8>,
+    clearance_nx: usize,
+    /// Cells within which every outline cell of the footprint lies, from the footprint centre.
+    outline_reach: usize,
     pub rollouts: Vec<Trajectory>,
     scratch: Trajectory,
 }
 
 impl TrajectoryPlanner {
     pub fn new(cfg: PlannerConfig, footprint: Vec<[f64; 2]>, resolution: f64) -> Self {
+        let outline_reach = (footprint_radii(&footprint).1 / resolution).floor() as usize + 1;
         let mut tp = Self {
             pdist: 0.0,
             gdist: 0.0,
@@ -154,6 +163,10 @@ impl TrajectoryPlanner {
             escape: [0.0; 3],
             record_rollouts: false,
             grid_evaluation: Default::default(),
+            use_clearance: true,
+            clearance: vec![],
+            clearance_nx: 0,
+            outline_reach,
             rollouts: vec![],
             scratch: Trajectory::default(),
             cfg: cfg.clone(),
@@ -206,6 +219,9 @@ impl TrajectoryPlanner {
         if self.grid_evaluation == crate::mapgrid::Evaluation::Eager {
             self.path_map.compute_all(costmap);
             self.goal_map.compute_all(costmap);
+        }
+        if self.use_clearance {
+            self.rebuild_clearance(costmap);
         }
         self.rollouts.clear();
         self.create_trajectories(costmap, pose, vel)
@@ -326,6 +342,67 @@ impl TrajectoryPlanner {
         }
     }
 
+    /// Two-pass chessboard distance transform of the non-free cells (exact for the L∞ metric).
+    fn rebuild_clearance(&mut self, costmap: &Costmap2D) {
+        let (nx, ny) = (costmap.size_x(), costmap.size_y());
+        self.clearance_nx = nx;
+        self.clearance.clear();
+        self.clearance.extend(costmap.data().iter().map(|&v| if v == 0 { u8::MAX } else { 0 }));
+        let d = &mut self.clearance;
+        for y in 0..ny {
+            for x in 0..nx {
+                let k = y * nx + x;
+                let mut m = d[k];
+                if x > 0 {
+                    m = m.min(d[k - 1].saturating_add(1));
+                }
+                if y > 0 {
+                    m = m.min(d[k - nx].saturating_add(1));
+                    if x > 0 {
+                        m = m.min(d[k - nx - 1].saturating_add(1));
+                    }
+                    if x + 1 < nx {
+                        m = m.min(d[k - nx + 1].saturating_add(1));
+                    }
+                }
+                d[k] = m;
+            }
+        }
+        for y in (0..ny).rev() {
+            for x in (0..nx).rev() {
+                let k = y * nx + x;
+                let mut m = d[k];
+                if x + 1 < nx {
+                    m = m.min(d[k + 1].saturating_add(1));
+                }
+                if y + 1 < ny {
+                    m = m.min(d[k + nx].saturating_add(1));
+                    if x + 1 < nx {
+                        m = m.min(d[k + nx + 1].saturating_add(1));
+                    }
+                    if x > 0 {
+                        m = m.min(d[k + nx - 1].saturating_add(1));
+                    }
+                }
+                d[k] = m;
+            }
+        }
+    }
+
+    /// [`footprint_cost`] at a rollout pose whose centre is in cell `(cx, cy)`: 0 without walking
+    /// the outline when every cell within its reach is free and on the map (identical result).
+    #[inline]
+    fn step_footprint_cost(&self, costmap: &Costmap2D, cx: usize, cy: usize, x: f64, y: f64, th: f64) -> f64 {
+        if self.use_clearance && self.clearance_nx == costmap.size_x() && !self.clearance.is_empty() {
+            let r = self.outline_reach;
+            let inside = cx >= r && cy >= r && cx + r < costmap.size_x() && cy + r < costmap.size_y();
+            if inside && self.clearance[cy * self.clearance_nx + cx] as usize > r {
+                return 0.0;
+            }
+        }
+        footprint_cost(costmap, &self.footprint, x, y, th)
+    }
+
     /// `generateTrajectory` for sample `(vx_samp, 0, vth_samp)` from `pose` at velocity `vel`.
     pub fn generate(
         &mut self,
@@ -362,7 +439,7 @@ impl TrajectoryPlanner {
                 valid = false;
                 break;
             };
-            let fc = footprint_cost(costmap, &self.footprint, x, y, th);
+            let fc = self.step_footprint_cost(costmap, cx, cy, x, y, th);
             if fc < 0.0 {
                 traj.cost = -1.0;
                 valid = false;
@@ -701,6 +778,30 @@ mod tests {
         // The outline edge at y = +0.265 lies in row 104; the maximum obstacle cost is 120.
         let expected = 0.75 * 0.0 + 1.0 * goal_hops + 0.1 * 120.0;
         assert!((straight.cost - expected).abs() < 1e-9, "{} vs {expected}", straight.cost);
+    }
+
+    #[test]
+    fn clearance_shortcut_gives_the_same_footprint_costs() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let mut map = open_costmap();
+        for _ in 0..40 {
+            let (x, y) = (rng.random_range(0..200), rng.random_range(0..200));
+            map.set_cost(x, y, [LETHAL, 253, 180, 30][rng.random_range(0..4)]);
+        }
+        let mut tp = TrajectoryPlanner::new(PlannerConfig::default(), jackal_footprint(), 0.05);
+        tp.update_plan(&straight_plan());
+        tp.find_best_path(&map, [0.0, 0.0, 0.0], Vel::default()); // builds the clearance map
+        let mut shortcuts = 0;
+        for _ in 0..20_000 {
+            let (x, y, th) = (rng.random_range(-5.2..5.2), rng.random_range(-5.2..5.2), rng.random_range(-3.2..3.2));
+            let Some((cx, cy)) = map.world_to_map(x, y) else { continue };
+            let fast = tp.step_footprint_cost(&map, cx, cy, x, y, th);
+            let slow = footprint_cost(&map, tp.footprint.as_slice(), x, y, th);
+            assert_eq!(fast, slow, "at ({x}, {y}, {th})");
+            shortcuts += (tp.clearance[cy * 200 + cx] as usize > tp.outline_reach) as usize;
+        }
+        assert!(shortcuts > 1000);
     }
 
     #[test]

@@ -1,9 +1,11 @@
 //! navfn: the Dijkstra global planner of ROS 1 (spec §2), in f32 as the C++ computes it.
 //!
 //! The potential grows **from the robot cell** until it reaches the goal cell; the path is then
-//! extracted by gradient descent from the goal and reversed. Working arrays are sized to the map
-//! but reset only where a plan touched them, and costs are translated on access: both are
-//! equivalent to navfn's full-array set-up (tested against a straightforward transcription).
+//! extracted by gradient descent from the goal and reversed. Three exact speed-ups, each checked
+//! against the straightforward computation (`reference` mode, and fresh instances): working arrays
+//! are reset only where a plan touched them; the translated costs are kept and re-translated only
+//! in the costmap's changed window; and a plan is reused while the costs, the robot cell and the
+//! goal cell are all unchanged (the plan is a pure function of them).
 
 use crate::costmap::{Costmap2D, FREE};
 
@@ -168,9 +170,13 @@ impl NavFn {
         self.over.clear();
         let r = robot_k as i64;
         for n in [r + 1, r - 1, r - nx, r + nx] {
-            push(&mut self.cur, &mut self.pending, &mut self.touched, cost, n);
+            push(&mut self.cur, &mut self.pending, cost, n);
         }
         self.propagate(cost, goal_k);
+        // A cell is pending exactly while it sits in a buffer: clear what the early stop left.
+        for &n in self.cur.iter().chain(&self.next).chain(&self.over) {
+            self.pending[n as usize] = false;
+        }
         if self.pot[goal_k] >= POT_HIGH {
             return Err(PlanError::NoPotentialAtGoal);
         }
@@ -244,16 +250,16 @@ impl NavFn {
             self.set_pot(n, pot);
             let target = if pot < threshold { &mut self.next } else { &mut self.over };
             if l > pot + le {
-                push(target, &mut self.pending, &mut self.touched, cost, n as i64 - 1);
+                push(target, &mut self.pending, cost, n as i64 - 1);
             }
             if r > pot + re {
-                push(target, &mut self.pending, &mut self.touched, cost, n as i64 + 1);
+                push(target, &mut self.pending, cost, n as i64 + 1);
             }
             if u > pot + ue {
-                push(target, &mut self.pending, &mut self.touched, cost, n as i64 - nx as i64);
+                push(target, &mut self.pending, cost, n as i64 - nx as i64);
             }
             if d > pot + de {
-                push(target, &mut self.pending, &mut self.touched, cost, n as i64 + nx as i64);
+                push(target, &mut self.pending, cost, n as i64 + nx as i64);
             }
         }
     }
@@ -426,7 +432,7 @@ impl Costs<'_> {
 }
 
 #[inline]
-fn push(buf: &mut Vec<u32>, pending: &mut [bool], touched: &mut Vec<u32>, cost: &Costs, n: i64) {
+fn push(buf: &mut Vec<u32>, pending: &mut [bool], cost: &Costs, n: i64) {
     let ns = (cost.nx * cost.ny) as i64;
     if n < 0 || n >= ns {
         return;
@@ -435,7 +441,6 @@ fn push(buf: &mut Vec<u32>, pending: &mut [bool], touched: &mut Vec<u32>, cost: 
     if pending[n] || cost.at(n) >= COST_OBS || buf.len() >= PRIORITY_BUF_SIZE {
         return;
     }
-    touched.push(n as u32);
     buf.push(n as u32);
     pending[n] = true;
 }

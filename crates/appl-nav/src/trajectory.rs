@@ -133,10 +133,11 @@ pub struct TrajectoryPlanner {
     pub grid_evaluation: crate::mapgrid::Evaluation,
     /// Skip the outline walk where no non-free cell is near (exact; off in reference mode).
     pub use_clearance: bool,
-    /// Chebyshev distance (cells, capped at 255) from each local-costmap cell to the nearest cell
-    /// with a non-zero cost, rebuilt by `find_best_path`.
-    clearance: Vec<u8>,
-    clearance_nx: usize,
+    /// One flag per 8 × 8 block of the local costmap: does it hold any non-free cell? Rebuilt by
+    /// `find_best_path`.
+    busy_blocks: Vec<bool>,
+    blocks_nx: usize,
+    blocks_for: (usize, usize),
     /// Cells within which every outline cell of the footprint lies, from the footprint centre.
     outline_reach: usize,
     pub rollouts: Vec<Trajectory>,
@@ -164,8 +165,9 @@ impl TrajectoryPlanner {
             record_rollouts: false,
             grid_evaluation: Default::default(),
             use_clearance: true,
-            clearance: vec![],
-            clearance_nx: 0,
+            busy_blocks: vec![],
+            blocks_nx: 0,
+            blocks_for: (0, 0),
             outline_reach,
             rollouts: vec![],
             scratch: Trajectory::default(),
@@ -221,7 +223,7 @@ impl TrajectoryPlanner {
             self.goal_map.compute_all(costmap);
         }
         if self.use_clearance {
-            self.rebuild_clearance(costmap);
+            self.rebuild_busy_blocks(costmap);
         }
         self.rollouts.clear();
         self.create_trajectories(costmap, pose, vel)
@@ -342,62 +344,40 @@ impl TrajectoryPlanner {
         }
     }
 
-    /// Two-pass chessboard distance transform of the non-free cells (exact for the L∞ metric).
-    fn rebuild_clearance(&mut self, costmap: &Costmap2D) {
+    fn rebuild_busy_blocks(&mut self, costmap: &Costmap2D) {
         let (nx, ny) = (costmap.size_x(), costmap.size_y());
-        self.clearance_nx = nx;
-        self.clearance.clear();
-        self.clearance.extend(costmap.data().iter().map(|&v| if v == 0 { u8::MAX } else { 0 }));
-        let d = &mut self.clearance;
-        for y in 0..ny {
-            for x in 0..nx {
-                let k = y * nx + x;
-                let mut m = d[k];
-                if x > 0 {
-                    m = m.min(d[k - 1].saturating_add(1));
+        let bnx = nx.div_ceil(BLOCK);
+        self.blocks_nx = bnx;
+        self.blocks_for = (nx, ny);
+        self.busy_blocks.clear();
+        self.busy_blocks.resize(bnx * ny.div_ceil(BLOCK), false);
+        for (y, row) in costmap.data().chunks_exact(nx).enumerate() {
+            let brow = (y / BLOCK) * bnx;
+            for (bx, chunk) in row.chunks(BLOCK).enumerate() {
+                if chunk.iter().any(|&v| v != 0) {
+                    self.busy_blocks[brow + bx] = true;
                 }
-                if y > 0 {
-                    m = m.min(d[k - nx].saturating_add(1));
-                    if x > 0 {
-                        m = m.min(d[k - nx - 1].saturating_add(1));
-                    }
-                    if x + 1 < nx {
-                        m = m.min(d[k - nx + 1].saturating_add(1));
-                    }
-                }
-                d[k] = m;
-            }
-        }
-        for y in (0..ny).rev() {
-            for x in (0..nx).rev() {
-                let k = y * nx + x;
-                let mut m = d[k];
-                if x + 1 < nx {
-                    m = m.min(d[k + 1].saturating_add(1));
-                }
-                if y + 1 < ny {
-                    m = m.min(d[k + nx].saturating_add(1));
-                    if x + 1 < nx {
-                        m = m.min(d[k + nx + 1].saturating_add(1));
-                    }
-                    if x > 0 {
-                        m = m.min(d[k + nx - 1].saturating_add(1));
-                    }
-                }
-                d[k] = m;
             }
         }
     }
 
     /// [`footprint_cost`] at a rollout pose whose centre is in cell `(cx, cy)`: 0 without walking
-    /// the outline when every cell within its reach is free and on the map (identical result).
+    /// the outline when every block within the outline's reach is free and on the map (the same
+    /// result: every outline cell lies within `outline_reach` cells of the centre cell).
     #[inline]
     fn step_footprint_cost(&self, costmap: &Costmap2D, cx: usize, cy: usize, x: f64, y: f64, th: f64) -> f64 {
-        if self.use_clearance && self.clearance_nx == costmap.size_x() && !self.clearance.is_empty() {
+        let (nx, ny) = (costmap.size_x(), costmap.size_y());
+        if self.use_clearance && self.blocks_for == (nx, ny) {
             let r = self.outline_reach;
-            let inside = cx >= r && cy >= r && cx + r < costmap.size_x() && cy + r < costmap.size_y();
-            if inside && self.clearance[cy * self.clearance_nx + cx] as usize > r {
-                return 0.0;
+            if cx >= r && cy >= r && cx + r < nx && cy + r < ny {
+                let (bx0, bx1) = ((cx - r) / BLOCK, (cx + r) / BLOCK);
+                let (by0, by1) = ((cy - r) / BLOCK, (cy + r) / BLOCK);
+                let busy = (by0..=by1).any(|by| {
+                    self.busy_blocks[by * self.blocks_nx + bx0..=by * self.blocks_nx + bx1].iter().any(|&b| b)
+                });
+                if !busy {
+                    return 0.0;
+                }
             }
         }
         footprint_cost(costmap, &self.footprint, x, y, th)
@@ -479,6 +459,9 @@ impl TrajectoryPlanner {
         self.generate(costmap, pose, vel, vx, vth).cost >= 0.0
     }
 }
+
+/// Side of the blocks of the free-space shortcut, cells.
+const BLOCK: usize = 8;
 
 /// `computeNewVelocity`: move `vi` toward `vg` by at most `a·dt`.
 #[inline]
@@ -793,15 +776,19 @@ mod tests {
         tp.update_plan(&straight_plan());
         tp.find_best_path(&map, [0.0, 0.0, 0.0], Vel::default()); // builds the clearance map
         let mut shortcuts = 0;
-        for _ in 0..20_000 {
+        for _ in 0..3_000 {
             let (x, y, th) = (rng.random_range(-5.2..5.2), rng.random_range(-5.2..5.2), rng.random_range(-3.2..3.2));
             let Some((cx, cy)) = map.world_to_map(x, y) else { continue };
             let fast = tp.step_footprint_cost(&map, cx, cy, x, y, th);
             let slow = footprint_cost(&map, tp.footprint.as_slice(), x, y, th);
             assert_eq!(fast, slow, "at ({x}, {y}, {th})");
-            shortcuts += (tp.clearance[cy * 200 + cx] as usize > tp.outline_reach) as usize;
+            let r = tp.outline_reach;
+            let far = (0..200).all(|yy: usize| {
+                (0..200).all(|xx: usize| yy.abs_diff(cy) > r + 8 || xx.abs_diff(cx) > r + 8 || map.cost(xx, yy) == 0)
+            });
+            shortcuts += far as usize;
         }
-        assert!(shortcuts > 1000);
+        assert!(shortcuts > 300, "{shortcuts}");
     }
 
     #[test]

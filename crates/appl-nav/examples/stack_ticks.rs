@@ -1,0 +1,30 @@
+//! Runs a fixed number of controller ticks of Default DWA in one BARN world: a deterministic
+//! workload for instruction-count profiling (`valgrind --tool=callgrind`).
+use appl_nav::move_base::NavConfig;
+use appl_nav::navigator::{Navigator, Planner};
+use appl_nav::params::ParamSet;
+use appl_sim::{Sim, SimConfig};
+use appl_world::World;
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let world = World::barn(args.next().map_or(0, |s| s.parse().unwrap())).unwrap();
+    let ticks: usize = args.next().map_or(300, |s| s.parse().unwrap());
+    let cfg = SimConfig::default();
+    let mut sim = Sim::new(cfg.clone()).unwrap();
+    let mut nav = Navigator::new(NavConfig::default(), &ParamSet::default_dwa(), &cfg.laser).unwrap();
+    let mut obs = sim.reset(&world, 0);
+    nav.reset(&world, &obs);
+    if std::env::var("NO_CLEARANCE").is_ok() {
+        nav.move_base.local_planner.tp.use_clearance = false;
+    }
+    for _ in 0..ticks {
+        let cmd = nav.step(&obs);
+        let step = sim.step(cmd);
+        obs = step.observation;
+        if step.status.is_done() {
+            break;
+        }
+    }
+    println!("{:?} at {:.2} s", sim.status(), obs.time);
+}

@@ -43,6 +43,16 @@ pub struct RunArgs {
     /// Laser and actuation noise (`off` makes every run of a world identical).
     #[arg(long, value_enum, default_value = "on")]
     pub noise: crate::commands::Switch,
+    /// A TOML file overriding navigation-stack settings (the fields of `NavConfig`, e.g.
+    /// `[planner]` `meter_scoring_applied = true`); unknown keys are errors.
+    #[arg(long)]
+    pub nav_config: Option<PathBuf>,
+}
+
+/// Reads a `NavConfig` TOML file; missing fields keep the BARN Jackal defaults.
+pub fn load_nav_config(path: &std::path::Path) -> Result<NavConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("navigation config {}", path.display()))
 }
 
 /// One run's line.
@@ -68,12 +78,13 @@ pub fn run_seed(base: u64, world: &World, run: u64) -> u64 {
 pub fn run_fixed(
     world: &World,
     sim_cfg: &SimConfig,
+    nav_cfg: &NavConfig,
     params: &ParamSet,
     seed: u64,
     trace: bool,
 ) -> Result<(RunLine, Option<appl_sim::Trace>)> {
     let mut sim = Sim::new(sim_cfg.clone())?;
-    let mut nav = Navigator::new(NavConfig::default(), params, &sim_cfg.laser)?;
+    let mut nav = Navigator::new(nav_cfg.clone(), params, &sim_cfg.laser)?;
     let out = run_episode(world, &mut sim, &mut nav, seed, &params.name, trace, &mut |_| None)?;
     let mb = &nav.move_base;
     let line = RunLine {
@@ -134,6 +145,10 @@ pub fn run(args: &RunArgs) -> Result<()> {
         bail!("--trace records one run: give one world and --runs 1 (got {} runs)", jobs.len());
     }
     let sim_cfg = crate::commands::sim_config(args.noise);
+    let nav_cfg = match &args.nav_config {
+        Some(path) => load_nav_config(path)?,
+        None => NavConfig::default(),
+    };
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if threads == 0 {
         bail!("--threads must be at least 1");
@@ -144,7 +159,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
         jobs.par_iter()
             .map(|&(w, r)| {
                 let world = &worlds[w];
-                let (mut line, trace) = run_fixed(world, &sim_cfg, &params, run_seed(args.seed, world, r), want_trace)?;
+                let (mut line, trace) =
+                    run_fixed(world, &sim_cfg, &nav_cfg, &params, run_seed(args.seed, world, r), want_trace)?;
                 line.run = r;
                 Ok((line, trace))
             })

@@ -224,3 +224,19 @@ fn run_rejects_bad_parameters_naming_the_field() {
         assert!(stderr(&out).contains(needle), "{params}: {}", stderr(&out));
     }
 }
+
+#[test]
+fn nav_config_files_override_settings_and_bad_keys_are_named() {
+    let dir = temp_dir("navcfg");
+    let good = dir.join("nav.toml");
+    std::fs::write(&good, "[planner]\nmeter_scoring_applied = true\n").unwrap();
+    let out = appl(&["run", "--world", "barn:5", "--nav-config", good.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[planner]\nmeter_scoring = true\n").unwrap();
+    let out = appl(&["run", "--world", "barn:5", "--nav-config", bad.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(err.contains("bad.toml") && err.contains("meter_scoring"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

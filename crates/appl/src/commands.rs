@@ -68,6 +68,33 @@ pub fn main_job() -> Result<()> {
     Ok(())
 }
 
+/// `appl params`: the parameter space as data.
+pub fn params(json: bool) -> Result<()> {
+    use appl_nav::params::{LIBRARY, PARAMS};
+    if json {
+        let library: Vec<_> = LIBRARY
+            .iter()
+            .enumerate()
+            .map(|(k, (name, v))| serde_json::json!({ "set": format!("theta{}", k + 1), "name": name, "values": v }))
+            .collect();
+        println!("{}", serde_json::json!({ "parameters": PARAMS, "library": library }));
+        return Ok(());
+    }
+    println!("{:<20} {:<14} {:>13} {:>15}  trades off", "parameter", "unit", "paper range", "ROS range");
+    for p in &PARAMS {
+        println!(
+            "{:<20} {:<14} {:>6}–{:<6} {:>7}–{:<7}  {}",
+            p.name, p.unit, p.min, p.max, p.hard_min, p.hard_max, p.doc
+        );
+    }
+    println!("\n{:<8} {:<16} {}", "set", "name", PARAMS.iter().map(|p| p.name).collect::<Vec<_>>().join(" "));
+    for (k, (name, v)) in LIBRARY.iter().enumerate() {
+        let vals: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
+        println!("theta{:<3} {:<16} {}", k + 1, name, vals.join(" "));
+    }
+    Ok(())
+}
+
 #[derive(Args)]
 pub struct SimulateArgs {
     /// World spec: barn:N, ca:SEED, or a .npy/.json file (one world).

@@ -24,6 +24,12 @@ enum Command {
     Simulate(commands::SimulateArgs),
     /// Drive the navigation stack (move_base + navfn + DWA) with a parameter set over worlds × runs.
     Run(run::RunArgs),
+    /// List the 8 APPLE parameters (ROS names, units, ranges, what each trades off) and the library θ1…θ7.
+    Params {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Inspect and export worlds.
     #[command(subcommand)]
     Worlds(commands::WorldsCommand),
@@ -42,6 +48,7 @@ fn main() {
         Some(Command::Simulate(args)) => commands::simulate(&args),
         Some(Command::Run(args)) => run::run(&args),
         Some(Command::Worlds(cmd)) => commands::worlds(cmd),
+        Some(Command::Params { json }) => commands::params(json),
         Some(Command::Scan(args)) => commands::scan(&args),
         Some(Command::Render(args)) => commands::render(&args),
         Some(Command::Bench(args)) => bench::run(&args),

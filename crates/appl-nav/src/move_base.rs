@@ -264,7 +264,8 @@ impl MoveBase {
     }
 
     /// Applies θ as dynamic_reconfigure would: the TrajectoryPlanner fields (sample counts
-    /// rounded, `min_vel_theta = −max_vel_theta`) and the inflation radius of both costmaps (which
+    /// truncated, as the Python client's `int()` does; `min_vel_theta = −max_vel_theta`), the
+    /// goal flag cleared as `reconfigureCB` does, and the inflation radius of both costmaps (which
     /// re-inflates them on their next update).
     pub fn set_params(&mut self, params: &ParamSet) -> Result<(), crate::params::ParamError> {
         params.validate()?;
@@ -273,13 +274,14 @@ impl MoveBase {
         pc.max_vel_x = v[0];
         pc.max_vel_theta = v[1];
         pc.min_vel_theta = -v[1];
-        pc.vx_samples = v[2].round() as usize;
-        pc.vtheta_samples = v[3].round() as usize;
+        pc.vx_samples = v[2].trunc() as usize;
+        pc.vtheta_samples = v[3].trunc() as usize;
         pc.occdist_scale = v[4];
         pc.path_distance_bias = v[5];
         pc.goal_distance_bias = v[6];
         let res = self.local.master().resolution();
         self.local_planner.tp.reconfigure(pc, res);
+        self.local_planner.clear_reached_goal();
         self.local.set_inflation_radius(v[7]);
         self.global.set_inflation_radius(v[7]);
         self.params = params.clone();

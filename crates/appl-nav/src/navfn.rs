@@ -29,8 +29,6 @@ pub enum PlanError {
     GoalOffMap,
     /// The goal cell never received a potential.
     NoPotentialAtGoal,
-    /// Gradient descent failed (out of bounds, zero gradient, high potential or step budget).
-    PathExtraction,
 }
 
 /// navfn's reusable state.
@@ -180,7 +178,10 @@ impl NavFn {
         if self.pot[goal_k] >= POT_HIGH {
             return Err(PlanError::NoPotentialAtGoal);
         }
-        self.calc_path(goal_k, robot_k, 4 * self.nx).ok_or(PlanError::PathExtraction)
+        // NavfnROS ignores `calcPath`'s failure and returns the points traced so far (reversed,
+        // plus the goal pose) as a successful plan **[quirk]**.
+        let _complete = self.calc_path(goal_k, robot_k, 4 * self.nx);
+        Ok(())
     }
 
     /// Every write goes through here or `push`/`grad_cell`, which log the cell for the next reset
@@ -289,13 +290,13 @@ impl NavFn {
             let near_high =
                 [stc, stc + 1, stc - 1, up, up + 1, up - 1, down, down + 1, down - 1].iter().any(|&k| p[k] >= POT_HIGH);
             if near_high || oscillation {
-                // Follow the grid to the lowest 8-neighbour; the baseline is truncated to an
-                // integer as in the C++ (`int minp = potarr[stc]`) **[quirk]**.
+                // Follow the grid to the lowest 8-neighbour. The running minimum is an `int` in
+                // the C++ (`int minp`), so it is truncated again after every win **[quirk]**.
                 let mut minc = stc;
-                let mut minp = c_float_to_int(p[stc]) as f32;
+                let mut minp = c_float_to_int(p[stc]);
                 for k in [down - 1, down, down + 1, stc - 1, stc + 1, up - 1, up, up + 1] {
-                    if p[k] < minp {
-                        minp = p[k];
+                    if p[k] < minp as f32 {
+                        minp = c_float_to_int(p[k]);
                         minc = k;
                     }
                 }

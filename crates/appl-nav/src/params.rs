@@ -21,7 +21,8 @@ pub struct ParamSpec {
     /// The dynamic_reconfigure range ROS clamps to; values outside are rejected as input errors.
     pub hard_min: f64,
     pub hard_max: f64,
-    /// Applied as an integer (rounded).
+    /// An integer parameter: dynamic_reconfigure's Python client truncates it (`int()`), so
+    /// policies that produce real numbers round before applying.
     pub integer: bool,
     /// What the parameter trades off.
     pub doc: &'static str,

@@ -591,6 +591,11 @@ impl LocalPlanner {
         self.reached_goal
     }
 
+    /// `reconfigureCB` clears the goal flag after every parameter change.
+    pub fn clear_reached_goal(&mut self) {
+        self.reached_goal = false;
+    }
+
     /// `computeVelocityCommands` at robot `pose` with odometry `vel`.
     pub fn compute_velocity_commands(&mut self, costmap: &Costmap2D, pose: [f64; 3], vel: Vel) -> Command {
         let zero = Command { ok: false, vel: Vel::default() };

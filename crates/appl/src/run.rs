@@ -155,44 +155,70 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
     let want_trace = args.trace.is_some();
-    let results: Vec<Result<(RunLine, Option<appl_sim::Trace>)>> = pool.install(|| {
-        jobs.par_iter()
-            .map(|&(w, r)| {
-                let world = &worlds[w];
-                let (mut line, trace) =
-                    run_fixed(world, &sim_cfg, &nav_cfg, &params, run_seed(args.seed, world, r), want_trace)?;
-                line.run = r;
-                Ok((line, trace))
-            })
-            .collect()
-    });
-    let mut lines = Vec::with_capacity(results.len());
+    // Workers take jobs roughly in order; lines are printed in job order as soon as each is ready,
+    // so output streams and is identical for every thread count.
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<(RunLine, Option<appl_sim::Trace>)>)>();
+    let mut lines: Vec<RunLine> = Vec::with_capacity(jobs.len());
     let mut trace = None;
-    for r in results {
-        let (line, t) = r?;
-        trace = trace.or(t);
-        lines.push(line);
+    let mut failure = None;
+    std::thread::scope(|scope| -> Result<()> {
+        let jobs = &jobs;
+        let (worlds, sim_cfg, nav_cfg, params) = (&worlds, &sim_cfg, &nav_cfg, &params);
+        scope.spawn(move || {
+            pool.install(|| {
+                jobs.iter().enumerate().par_bridge().for_each_with(tx, |tx, (i, &(w, r))| {
+                    let world = &worlds[w];
+                    let result = run_fixed(world, sim_cfg, nav_cfg, params, run_seed(args.seed, world, r), want_trace)
+                        .map(|(mut line, t)| {
+                            line.run = r;
+                            (line, t)
+                        });
+                    let _ = tx.send((i, result));
+                })
+            })
+        });
+        let mut pending = std::collections::BTreeMap::new();
+        let mut next = 0;
+        for (i, result) in rx {
+            pending.insert(i, result);
+            while let Some(result) = pending.remove(&next) {
+                next += 1;
+                match result {
+                    Ok((line, t)) => {
+                        if args.json {
+                            println!("{}", serde_json::to_string(&line)?);
+                        } else {
+                            let l = &line;
+                            let outcome = if l.record.success {
+                                "success"
+                            } else if l.record.collided {
+                                "collision"
+                            } else {
+                                "timeout"
+                            };
+                            println!(
+                                "{:<10} run {:>2}  {:<9} {:>6.2} s  {:>5.2} m  score {:.4}",
+                                l.world, l.run, outcome, l.record.time_s, l.record.path_length_m, l.record.nav_metric
+                            );
+                        }
+                        trace = trace.take().or(t);
+                        lines.push(line);
+                    }
+                    Err(e) => {
+                        failure.get_or_insert(e);
+                    }
+                }
+            }
+        }
+        Ok(())
+    })?;
+    if let Some(e) = failure {
+        return Err(e);
     }
     let summary = summarize(&params.name, &lines);
     if args.json {
-        for l in &lines {
-            println!("{}", serde_json::to_string(l)?);
-        }
         println!("{}", serde_json::to_string(&serde_json::json!({ "summary": summary }))?);
     } else {
-        for l in &lines {
-            let outcome = if l.record.success {
-                "success"
-            } else if l.record.collided {
-                "collision"
-            } else {
-                "timeout"
-            };
-            println!(
-                "{:<10} run {:>2}  {:<9} {:>6.2} s  {:>5.2} m  score {:.4}",
-                l.world, l.run, outcome, l.record.time_s, l.record.path_length_m, l.record.nav_metric
-            );
-        }
         println!(
             "{}: {} runs, success {:.1}%, collision {:.1}%, timeout {:.1}%, mean time (successes) {:.2} s, mean score {:.4}",
             summary.method,

@@ -540,6 +540,19 @@ mod tests {
     }
 
     #[test]
+    fn grid_following_compares_against_a_truncated_running_minimum() {
+        // Centre cell 100.4; scanned neighbours 99.7 then 99.3; the others have no potential.
+        let mut nf = NavFn::new();
+        nf.resize(5, 5);
+        nf.pot[12] = 100.4;
+        nf.pot[6] = 99.7;
+        nf.pot[7] = 99.3;
+        let _ = nf.calc_path(12, 0, 3);
+        // ROS keeps 99.7: after that win the minimum is the int 99, and 99.3 is not below it.
+        assert_eq!(nf.path_cells[1], [1.0, 1.0]);
+    }
+
+    #[test]
     fn float_to_int_matches_x86() {
         assert_eq!(c_float_to_int(1.0e10), i32::MIN);
         assert_eq!(c_float_to_int(123.9), 123);

@@ -294,22 +294,16 @@ pub fn line_cells(x0: i64, y0: i64, x1: i64, y1: i64, mut visit: impl FnMut(i64,
     let (mut x, mut y) = (x0, y0);
     let (mut xinc1, mut xinc2) = if x1 >= x0 { (1, 1) } else { (-1, -1) };
     let (mut yinc1, mut yinc2) = if y1 >= y0 { (1, 1) } else { (-1, -1) };
-    let (den, mut num, numadd, numpixels);
+    // The dominant axis steps every pixel (inc2), the other one when the numerator overflows (inc1).
     if deltax >= deltay {
         xinc1 = 0;
         yinc2 = 0;
-        den = deltax;
-        num = deltax / 2;
-        numadd = deltay;
-        numpixels = deltax;
     } else {
         xinc2 = 0;
         yinc1 = 0;
-        den = deltay;
-        num = deltay / 2;
-        numadd = deltax;
-        numpixels = deltay;
     }
+    let (den, numadd) = if deltax >= deltay { (deltax, deltay) } else { (deltay, deltax) };
+    let (mut num, numpixels) = (den / 2, den);
     for _ in 0..=numpixels {
         if !visit(x, y) {
             return false;

@@ -559,6 +559,18 @@ mod tests {
         (padded, r_in)
     }
 
+    /// A static `side × side` m costmap at the origin with the Jackal's local-costmap settings.
+    fn static_map(side: f64, fp: Vec<[f64; 2]>, r_in: f64) -> LayeredCostmap {
+        let cfg = CostmapConfig {
+            rolling_window: false,
+            width: side,
+            height: side,
+            origin: [0.0, 0.0],
+            ..CostmapConfig::jackal_local()
+        };
+        LayeredCostmap::new(cfg, fp, r_in)
+    }
+
     #[test]
     fn inflation_costs_match_the_specs_jackal_table() {
         let (_, r_in) = jackal_footprint();
@@ -575,14 +587,7 @@ mod tests {
     #[test]
     fn one_obstacle_point_inflates_to_the_radius() {
         let (fp, r_in) = jackal_footprint();
-        let cfg = CostmapConfig {
-            rolling_window: false,
-            width: 4.0,
-            height: 4.0,
-            origin: [0.0, 0.0],
-            ..CostmapConfig::jackal_local()
-        };
-        let mut map = LayeredCostmap::new(cfg, fp, r_in);
+        let mut map = static_map(4.0, fp, r_in);
         // Sensor at (0.5, 2.025), one return at (2.025, 2.025): cell (40, 40).
         let scan = LaserPoints { origin: [0.5, 2.025], points: vec![[2.025, 2.025]] };
         map.update([0.2, 2.0, 0.0], &scan);
@@ -599,14 +604,7 @@ mod tests {
     #[test]
     fn returns_beyond_obstacle_range_clear_but_do_not_mark() {
         let (fp, r_in) = jackal_footprint();
-        let cfg = CostmapConfig {
-            rolling_window: false,
-            width: 6.0,
-            height: 6.0,
-            origin: [0.0, 0.0],
-            ..CostmapConfig::jackal_local()
-        };
-        let mut map = LayeredCostmap::new(cfg, fp, r_in);
+        let mut map = static_map(6.0, fp, r_in);
         map.update([0.5, 3.0, 0.0], &LaserPoints { origin: [0.5, 3.0], points: vec![[2.5, 3.0]] });
         assert_eq!(map.master().cost(50, 60), LETHAL);
         // 2.75 m away: beyond obstacle_range 2.5, within raytrace_range 3.0 → clears (50, 60).
@@ -618,14 +616,7 @@ mod tests {
     #[test]
     fn changing_the_inflation_radius_reinflates_everything() {
         let (fp, r_in) = jackal_footprint();
-        let cfg = CostmapConfig {
-            rolling_window: false,
-            width: 4.0,
-            height: 4.0,
-            origin: [0.0, 0.0],
-            ..CostmapConfig::jackal_local()
-        };
-        let mut map = LayeredCostmap::new(cfg, fp, r_in);
+        let mut map = static_map(4.0, fp, r_in);
         let scan = LaserPoints { origin: [0.5, 2.025], points: vec![[2.025, 2.025]] };
         map.update([0.2, 2.0, 0.0], &scan);
         assert_eq!(map.master().cost(48, 40), 0);

@@ -128,15 +128,7 @@ where
     root.fill(&WHITE).map_err(draw_err)?;
     let mut title = format!("{}  ·  {} cylinders", world.name, world.obstacles.len());
     if let Some(rec) = scene.trace.and_then(|t| t.record.as_ref()) {
-        let outcome = if rec.success {
-            "success"
-        } else if rec.collided {
-            "collision"
-        } else if rec.timeout {
-            "timeout"
-        } else {
-            "running"
-        };
+        let outcome = rec.outcome();
         title += &format!(
             "  ·  {outcome} in {:.1} s, {:.2} m driven, score {:.3}",
             rec.time_s, rec.path_length_m, rec.nav_metric

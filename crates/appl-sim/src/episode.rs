@@ -38,6 +38,21 @@ impl EpisodeRecord {
     }
 }
 
+impl EpisodeRecord {
+    /// One word for the outcome: `success`, `collision`, `timeout`, or `running` if unfinished.
+    pub fn outcome(&self) -> &'static str {
+        if self.success {
+            "success"
+        } else if self.collided {
+            "collision"
+        } else if self.timeout {
+            "timeout"
+        } else {
+            "running"
+        }
+    }
+}
+
 /// BARN score: `success · OT / clip(AT, 2·OT, 8·OT)`; 0.5 for a run at twice the optimal time or faster.
 pub fn barn_score(success: bool, actual_time: f64, optimal_time: f64) -> f64 {
     if !success || optimal_time <= 0.0 {

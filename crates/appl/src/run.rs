@@ -189,13 +189,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
                             println!("{}", serde_json::to_string(&line)?);
                         } else {
                             let l = &line;
-                            let outcome = if l.record.success {
-                                "success"
-                            } else if l.record.collided {
-                                "collision"
-                            } else {
-                                "timeout"
-                            };
+                            let outcome = l.record.outcome();
                             println!(
                                 "{:<10} run {:>2}  {:<9} {:>6.2} s  {:>5.2} m  score {:.4}",
                                 l.world, l.run, outcome, l.record.time_s, l.record.path_length_m, l.record.nav_metric

@@ -166,6 +166,80 @@ pub struct EpisodeOutcome {
     pub ticks: u64,
 }
 
+/// An episode in progress, advanced one parameter period (1 s) at a time so that a policy can
+/// be asked for θ between periods. The simulator and planner are passed to every call rather
+/// than held, so a learner can keep many of these alive across its collection rounds.
+#[derive(Clone, Debug)]
+pub struct Drive {
+    obs: Observation,
+    ticks: u64,
+    trace: Option<Trace>,
+}
+
+impl Drive {
+    /// Resets `sim` and `planner` for `world` and starts the clock.
+    pub fn start(
+        world: &World,
+        sim: &mut Sim,
+        planner: &mut dyn Planner,
+        seed: u64,
+        method: &str,
+        record_trace: bool,
+    ) -> Drive {
+        let obs = sim.reset(world, seed);
+        planner.reset(world, &obs);
+        let trace = record_trace.then(|| Trace {
+            world: world.name.clone(),
+            seed,
+            method: method.to_string(),
+            ..Trace::default()
+        });
+        Drive { obs, ticks: 0, trace }
+    }
+
+    /// What the parameter policy sees now.
+    pub fn observation<'s>(&'s self, planner: &dyn Planner) -> NavObservation<'s> {
+        NavObservation {
+            ranges: &self.obs.scan.ranges,
+            local_goal_direction: planner.local_goal_direction(&self.obs),
+            time: self.obs.time,
+            velocity: self.obs.velocity,
+        }
+    }
+
+    /// Controller periods simulated so far.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// Runs [`PARAM_PERIOD_TICKS`] controller periods, or fewer if the episode ends first.
+    /// Returns whether the episode has ended.
+    pub fn run_period(&mut self, sim: &mut Sim, planner: &mut dyn Planner) -> bool {
+        for _ in 0..PARAM_PERIOD_TICKS {
+            if sim.status().is_done() {
+                break;
+            }
+            if let Some(t) = self.trace.as_mut() {
+                t.samples.push(sample(&self.obs, planner.params()));
+            }
+            let cmd = planner.step(&self.obs);
+            self.obs = sim.step(cmd).observation;
+            self.ticks += 1;
+        }
+        sim.status().is_done()
+    }
+
+    /// The episode's record (and trace), once [`Drive::run_period`] has reported the end.
+    pub fn finish(mut self, sim: &Sim, planner: &dyn Planner) -> EpisodeOutcome {
+        let record = sim.record();
+        if let Some(t) = self.trace.as_mut() {
+            t.samples.push(sample(&self.obs, planner.params()));
+            t.record = Some(record.clone());
+        }
+        EpisodeOutcome { record, trace: self.trace, ticks: self.ticks }
+    }
+}
+
 /// Drives one episode: reset, then per tick `planner.step` → `sim.step`, asking `choose` for θ
 /// at 1 Hz (from t = 0). `choose` returning `None` keeps the current θ.
 pub fn run_episode(
@@ -177,36 +251,12 @@ pub fn run_episode(
     record_trace: bool,
     choose: &mut dyn FnMut(&NavObservation) -> Option<ParamSet>,
 ) -> Result<EpisodeOutcome, ParamError> {
-    let mut obs = sim.reset(world, seed);
-    planner.reset(world, &obs);
-    let mut trace =
-        record_trace.then(|| Trace { world: world.name.clone(), seed, method: method.to_string(), ..Trace::default() });
-    let mut ticks = 0u64;
+    let mut drive = Drive::start(world, sim, planner, seed, method, record_trace);
     while !sim.status().is_done() {
-        if ticks.is_multiple_of(PARAM_PERIOD_TICKS) {
-            let nav_obs = NavObservation {
-                ranges: &obs.scan.ranges,
-                local_goal_direction: planner.local_goal_direction(&obs),
-                time: obs.time,
-                velocity: obs.velocity,
-            };
-            if let Some(theta) = choose(&nav_obs) {
-                planner.set_params(&theta)?;
-            }
+        if let Some(theta) = choose(&drive.observation(planner)) {
+            planner.set_params(&theta)?;
         }
-        if let Some(t) = trace.as_mut() {
-            t.samples.push(sample(&obs, planner.params()));
-        }
-        let cmd = planner.step(&obs);
-        obs = sim.step(cmd).observation;
-        ticks += 1;
+        drive.run_period(sim, planner);
     }
-    if let Some(t) = trace.as_mut() {
-        t.samples.push(sample(&obs, planner.params()));
-    }
-    let record = sim.record();
-    if let Some(t) = trace.as_mut() {
-        t.record = Some(record.clone());
-    }
-    Ok(EpisodeOutcome { record, trace, ticks })
+    Ok(drive.finish(sim, planner))
 }

@@ -1,0 +1,160 @@
+//! The dataset of (x_t, θ_t, e_t), stored compactly: 720 ranges as u16 millimetres, g as f32,
+//! the chosen library index or the applied θ (box-normalised, 8 × f32), and the feedback value
+//! with its level. About 1.5 kB a sample, so 2.5 M samples take ≈ 3.7 GB.
+
+use crate::observation::{CompactObservation, Normalization, OBS_DIM};
+use appl_nav::params::DIM;
+use rand::Rng;
+
+/// What was chosen for a period.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Action {
+    /// Library index (discrete APPLE).
+    Set(u16),
+    /// θ in box coordinates, each in [−1, 1] (continuous APPLE).
+    Theta([f32; DIM]),
+}
+
+/// One labelled sample.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sample {
+    pub obs: CompactObservation,
+    pub action: Action,
+    /// The feedback value (continuous), m/s.
+    pub value: f32,
+    /// Its level (discrete feedback; 0 for continuous).
+    pub level: u16,
+}
+
+/// A ring buffer of samples; when full, the oldest are overwritten.
+pub struct Dataset {
+    beams: usize,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    ranges_mm: Vec<u16>,
+    goal: Vec<f32>,
+    set: Vec<u16>,
+    theta: Vec<f32>,
+    value: Vec<f32>,
+    level: Vec<u16>,
+}
+
+/// A minibatch ready for a network.
+#[derive(Clone, Debug, Default)]
+pub struct Batch {
+    pub size: usize,
+    /// size × OBS_DIM features.
+    pub x: Vec<f32>,
+    pub set: Vec<u32>,
+    /// size × DIM box coordinates.
+    pub theta: Vec<f32>,
+    pub value: Vec<f32>,
+    pub level: Vec<u32>,
+}
+
+impl Dataset {
+    pub fn new(beams: usize, capacity: usize) -> Dataset {
+        Dataset {
+            beams,
+            capacity: capacity.max(1),
+            len: 0,
+            next: 0,
+            ranges_mm: Vec::new(),
+            goal: Vec::new(),
+            set: Vec::new(),
+            theta: Vec::new(),
+            value: Vec::new(),
+            level: Vec::new(),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Heap bytes held by the stored samples.
+    pub fn bytes(&self) -> usize {
+        self.ranges_mm.capacity() * 2
+            + (self.goal.capacity() + self.theta.capacity() + self.value.capacity()) * 4
+            + (self.set.capacity() + self.level.capacity()) * 2
+    }
+
+    pub fn push(&mut self, s: &Sample) {
+        assert_eq!(s.obs.ranges_mm.len(), self.beams, "a scan of {} beams", self.beams);
+        let (set, theta) = match s.action {
+            Action::Set(k) => (k, [0.0; DIM]),
+            Action::Theta(t) => (0, t),
+        };
+        if self.len < self.capacity {
+            self.ranges_mm.extend_from_slice(&s.obs.ranges_mm);
+            self.goal.push(s.obs.goal_direction);
+            self.set.push(set);
+            self.theta.extend_from_slice(&theta);
+            self.value.push(s.value);
+            self.level.push(s.level);
+            self.len += 1;
+        } else {
+            let i = self.next;
+            self.ranges_mm[i * self.beams..(i + 1) * self.beams].copy_from_slice(&s.obs.ranges_mm);
+            self.goal[i] = s.obs.goal_direction;
+            self.set[i] = set;
+            self.theta[i * DIM..(i + 1) * DIM].copy_from_slice(&theta);
+            self.value[i] = s.value;
+            self.level[i] = s.level;
+        }
+        self.next = (self.next + 1) % self.capacity;
+    }
+
+    /// `size` samples drawn uniformly with replacement.
+    pub fn batch(&self, size: usize, norm: &Normalization, rng: &mut impl Rng) -> Batch {
+        assert!(!self.is_empty(), "a batch from an empty dataset");
+        let idx: Vec<usize> = (0..size).map(|_| rng.random_range(0..self.len)).collect();
+        self.gather(&idx, norm)
+    }
+
+    /// The samples at `idx`, in that order.
+    pub fn gather(&self, idx: &[usize], norm: &Normalization) -> Batch {
+        let mut b = Batch { size: idx.len(), x: vec![0.0; idx.len() * OBS_DIM], ..Batch::default() };
+        for (row, &i) in idx.iter().enumerate() {
+            let ranges = &self.ranges_mm[i * self.beams..(i + 1) * self.beams];
+            norm.features_into(ranges, self.goal[i], &mut b.x[row * (self.beams + 1)..(row + 1) * (self.beams + 1)]);
+            b.set.push(self.set[i] as u32);
+            b.theta.extend_from_slice(&self.theta[i * DIM..(i + 1) * DIM]);
+            b.value.push(self.value[i]);
+            b.level.push(self.level[i] as u32);
+        }
+        b
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(v: f32) -> Sample {
+        Sample {
+            obs: CompactObservation { ranges_mm: vec![1000; 720], goal_direction: 0.0 },
+            action: Action::Set(1),
+            value: v,
+            level: 0,
+        }
+    }
+
+    #[test]
+    fn a_full_dataset_overwrites_its_oldest_samples() {
+        let mut d = Dataset::new(720, 3);
+        for v in 0..5 {
+            d.push(&sample(v as f32));
+        }
+        assert_eq!(d.len(), 3);
+        let b = d.gather(&[0, 1, 2], &Normalization::default());
+        assert_eq!(b.value, vec![3.0, 4.0, 2.0]);
+        assert_eq!(b.x.len(), 3 * 721);
+        assert!((b.x[0] - (-0.3)).abs() < 1e-6);
+    }
+}

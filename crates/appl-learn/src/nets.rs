@@ -1,0 +1,113 @@
+//! Multi-layer perceptrons on candle, with seeded initialisation (candle's own initialisers
+//! draw from an unseeded generator, and every run must be a function of its seed).
+
+use candle_core::{DType, Device, Result, Tensor, Var};
+use rand::Rng;
+use std::collections::HashMap;
+
+/// The named trainable tensors of a model, in a fixed order.
+#[derive(Clone, Default)]
+pub struct Vars {
+    pub named: Vec<(String, Var)>,
+}
+
+impl Vars {
+    pub fn all(&self) -> Vec<Var> {
+        self.named.iter().map(|(_, v)| v.clone()).collect()
+    }
+
+    pub fn with_prefix(&self, prefix: &str) -> Vec<Var> {
+        self.named.iter().filter(|(n, _)| n.starts_with(prefix)).map(|(_, v)| v.clone()).collect()
+    }
+
+    /// The tensors by name, for saving.
+    pub fn tensors(&self) -> HashMap<String, Tensor> {
+        self.named.iter().map(|(n, v)| (n.clone(), v.as_tensor().clone())).collect()
+    }
+
+    /// Copies saved tensors in; every name must be present with the same shape.
+    pub fn load(&self, saved: &HashMap<String, Tensor>) -> std::result::Result<(), String> {
+        for (name, var) in &self.named {
+            let t = saved.get(name).ok_or_else(|| format!("tensor `{name}` is missing"))?;
+            if t.dims() != var.dims() {
+                return Err(format!("tensor `{name}` has shape {:?}, the model expects {:?}", t.dims(), var.dims()));
+            }
+            let t = t.to_dtype(DType::F32).map_err(|e| e.to_string())?;
+            var.set(&t).map_err(|e| e.to_string())?;
+        }
+        if let Some(extra) = saved.keys().find(|k| !self.named.iter().any(|(n, _)| n == *k)) {
+            return Err(format!("tensor `{extra}` does not belong to this model"));
+        }
+        Ok(())
+    }
+
+    /// An independent copy (new storage), so one copy can be read while the other trains.
+    pub fn deep_copy(&self) -> Result<Vars> {
+        let named = self
+            .named
+            .iter()
+            .map(|(n, v)| Ok((n.clone(), Var::from_tensor(&v.as_tensor().copy()?)?)))
+            .collect::<Result<_>>()?;
+        Ok(Vars { named })
+    }
+
+    /// Overwrites these values with `other`'s (same names and shapes).
+    pub fn assign_from(&self, other: &Vars) -> Result<()> {
+        for ((_, a), (_, b)) in self.named.iter().zip(&other.named) {
+            a.set(b.as_tensor())?;
+        }
+        Ok(())
+    }
+}
+
+/// Fully connected layers with ReLU between them (none after the last).
+#[derive(Clone)]
+pub struct Mlp {
+    layers: Vec<(Tensor, Tensor)>,
+}
+
+impl Mlp {
+    /// `sizes` = [input, hidden…, output]. Weights and biases are drawn as PyTorch's `nn.Linear`
+    /// does (uniform in ±1/√fan_in) from `rng`, and registered in `vars` under `prefix`.
+    pub fn new(prefix: &str, sizes: &[usize], rng: &mut impl Rng, vars: &mut Vars) -> Result<Mlp> {
+        let mut layers = Vec::new();
+        for (i, w) in sizes.windows(2).enumerate() {
+            let (fan_in, fan_out) = (w[0], w[1]);
+            let bound = 1.0 / (fan_in as f32).sqrt();
+            let mut draw = |n: usize| (0..n).map(|_| rng.random_range(-bound..bound)).collect::<Vec<f32>>();
+            let weight = Var::from_tensor(&Tensor::from_vec(draw(fan_in * fan_out), (fan_out, fan_in), &Device::Cpu)?)?;
+            let bias = Var::from_tensor(&Tensor::from_vec(draw(fan_out), fan_out, &Device::Cpu)?)?;
+            layers.push((weight.as_tensor().clone(), bias.as_tensor().clone()));
+            vars.named.push((format!("{prefix}.{i}.weight"), weight));
+            vars.named.push((format!("{prefix}.{i}.bias"), bias));
+        }
+        Ok(Mlp { layers })
+    }
+
+    /// The same network reading the tensors of `vars` (e.g. a deep copy) under `prefix`.
+    pub fn rebind(&self, prefix: &str, vars: &Vars) -> Mlp {
+        let get = |name: String| {
+            vars.named.iter().find(|(n, _)| *n == name).map(|(_, v)| v.as_tensor().clone()).expect("same layout")
+        };
+        let layers = (0..self.layers.len())
+            .map(|i| (get(format!("{prefix}.{i}.weight")), get(format!("{prefix}.{i}.bias"))))
+            .collect();
+        Mlp { layers }
+    }
+
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let mut h = x.clone();
+        for (i, (w, b)) in self.layers.iter().enumerate() {
+            h = h.matmul(&w.t()?)?.broadcast_add(b)?;
+            if i + 1 < self.layers.len() {
+                h = h.relu()?;
+            }
+        }
+        Ok(h)
+    }
+}
+
+/// A (rows × cols) f32 tensor from a flat vector.
+pub fn matrix(data: Vec<f32>, rows: usize, cols: usize) -> Result<Tensor> {
+    Tensor::from_vec(data, (rows, cols), &Device::Cpu)
+}

@@ -1,0 +1,131 @@
+//! Online training end to end on real BARN worlds (tiny budgets), determinism, and checkpoints.
+
+use appl_learn::checkpoint::{self, CheckpointError, ModelCard, current_ranges};
+use appl_learn::feedback::Levels;
+use appl_learn::observation::OBS_DIM;
+use appl_learn::policy::{Explore, Learner, Method};
+use appl_learn::train::{Hyper, Progress, RoundStats, TrainSpec, train};
+use appl_nav::move_base::NavConfig;
+use appl_nav::params::ParamSet;
+use appl_sim::SimConfig;
+use appl_world::World;
+use rand::SeedableRng;
+use std::ops::ControlFlow;
+use std::sync::Arc;
+
+fn spec(method: Method, levels: Levels, budget: u64, seed: u64) -> TrainSpec {
+    let mut hyper = Hyper::paper(method, levels);
+    hyper.round_periods = 10;
+    hyper.warmup_samples = 16;
+    hyper.batch_size = 16;
+    hyper.updates_per_sample = 0.5;
+    TrainSpec {
+        hyper,
+        library: ParamSet::library_all(),
+        worlds: Arc::new(vec![World::barn(0).unwrap(), World::barn(7).unwrap()]),
+        sim: SimConfig::default(),
+        nav: NavConfig::default(),
+        budget,
+        seed,
+        threads: 2,
+    }
+}
+
+fn run(spec: &TrainSpec) -> (Learner, Progress, Vec<RoundStats>) {
+    let mut learner = spec.hyper.learner(spec.library.len(), spec.seed).unwrap();
+    let mut rounds = Vec::new();
+    let progress = train(spec, &mut learner, Progress::default(), &mut |s: &RoundStats, _: &Learner| {
+        rounds.push(s.clone());
+        ControlFlow::Continue(())
+    })
+    .unwrap();
+    (learner, progress, rounds)
+}
+
+fn weights(l: &Learner) -> Vec<(String, Vec<f32>)> {
+    l.vars().named.iter().map(|(n, v)| (n.clone(), v.as_tensor().flatten_all().unwrap().to_vec1().unwrap())).collect()
+}
+
+fn probe() -> Vec<f32> {
+    (0..OBS_DIM).map(|i| ((i * 37) % 100) as f32 / 100.0 - 0.5).collect()
+}
+
+#[test]
+fn a_training_run_is_a_function_of_its_seed_and_thread_count() {
+    let s = spec(Method::Discrete, Levels::Discrete(3), 60, 5);
+    let (a, pa, ra) = run(&s);
+    let (b, pb, _) = run(&s);
+    assert_eq!(pa, pb);
+    assert_eq!(weights(&a), weights(&b));
+    assert_eq!(pa.feedback, 60);
+    assert!(pa.updates > 0, "{pa:?}");
+    assert!(ra.iter().all(|r| r.mean_feedback.is_finite()));
+    let (c, _, _) = run(&spec(Method::Discrete, Levels::Discrete(3), 60, 6));
+    assert_ne!(weights(&a), weights(&c), "another seed, another run");
+}
+
+fn card(spec: &TrainSpec, progress: Progress) -> ModelCard {
+    ModelCard {
+        format: String::new(),
+        name: format!("{}-l{}", spec.hyper.method, spec.hyper.levels),
+        method: spec.hyper.method,
+        library: spec.library.clone(),
+        param_ranges: current_ranges(),
+        hyper: spec.hyper.clone(),
+        seed: spec.seed,
+        threads: spec.threads,
+        budget: spec.budget,
+        worlds: "barn:0,barn:7".into(),
+        progress,
+        wall_s: 0.0,
+        code_version: "test".into(),
+        weights: String::new(),
+        weights_bytes: 0,
+        weights_fnv1a: String::new(),
+    }
+}
+
+#[test]
+fn a_checkpoint_round_trip_gives_bit_identical_predictions_and_bad_files_are_refused() {
+    let dir = std::env::temp_dir().join(format!("appl-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let s = spec(Method::Continuous, Levels::Continuous, 40, 9);
+    let (learner, progress, _) = run(&s);
+    let file = dir.join("model.json");
+    checkpoint::save(&file, &card(&s, progress.clone()), &learner).unwrap();
+    let loaded = checkpoint::load(&dir).unwrap();
+    assert_eq!(loaded.card.progress, progress);
+    let mut r1 = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(0);
+    let mut r2 = r1.clone();
+    let x = probe();
+    let a = learner.policy().unwrap().act(&x, Explore::None, &mut r1).unwrap();
+    let b = loaded.policy.act(&x, Explore::None, &mut r2).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(weights(&learner), weights(&loaded.learner));
+
+    // Truncated weights.
+    let weights_file = dir.join("model.safetensors");
+    let bytes = std::fs::read(&weights_file).unwrap();
+    std::fs::write(&weights_file, &bytes[..bytes.len() / 2]).unwrap();
+    let e = checkpoint::load(&dir).err().unwrap();
+    assert!(matches!(e, CheckpointError::Weights { .. }) && e.to_string().contains("model.safetensors"), "{e}");
+    // Corrupt card.
+    std::fs::write(&weights_file, &bytes).unwrap();
+    let text = std::fs::read_to_string(&file).unwrap();
+    std::fs::write(&file, &text[..text.len() - 10]).unwrap();
+    let e = checkpoint::load(&dir).err().unwrap();
+    assert!(e.to_string().contains("model.json"), "{e}");
+    // A card whose weights are another model's (right hash, wrong shapes).
+    let d = spec(Method::Discrete, Levels::Discrete(3), 20, 1);
+    let (dl, dp, _) = run(&d);
+    checkpoint::save(&dir.join("other.json"), &card(&d, dp), &dl).unwrap();
+    let mut other: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let o: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("other.json")).unwrap()).unwrap();
+    for k in ["weights", "weights_bytes", "weights_fnv1a"] {
+        other[k] = o[k].clone();
+    }
+    std::fs::write(&file, serde_json::to_vec(&other).unwrap()).unwrap();
+    let e = checkpoint::load(&dir).err().unwrap();
+    assert!(e.to_string().contains("missing") || e.to_string().contains("shape"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -71,7 +71,7 @@ impl Hyper {
             oracle: OracleConfig::default(),
             hidden: vec![128, 128],
             batch_size: 128,
-            updates_per_sample: 0.25,
+            updates_per_sample: 1.0,
             warmup_samples: 512,
             lr: 1e-3,
             actor_lr: 3e-4,
@@ -338,7 +338,7 @@ pub fn train(
     let mut dataset = Dataset::new(BEAMS, h.dataset_capacity);
     let mut learn_rng: Xoshiro256PlusPlus = stream(spec.seed, &[label("learner"), progress.rounds]);
     let mut policy = learner.policy()?;
-    let mut pending_updates = 0u64;
+    let (mut pending_updates, mut updates_done, mut fed_since_warm) = (0u64, 0u64, 0u64);
     while progress.feedback < spec.budget {
         let epsilon = h.epsilon(progress.feedback, spec.budget);
         let explore = Explore::Train { epsilon };
@@ -379,13 +379,13 @@ pub fn train(
         progress.episodes += ended;
         progress.successes += succ;
         progress.rounds += 1;
-        let due = (h.updates_per_sample * progress.feedback as f64).floor() as u64;
-        pending_updates =
-            if dataset.len() >= h.warmup_samples.max(1) { due.saturating_sub(progress.updates) } else { 0 };
-        if pending_updates == 0 && dataset.len() < h.warmup_samples {
-            // Updates skipped during warm-up are not made up later.
-            progress.updates = due;
+        // Updates are due for the samples that arrived once the dataset was past warm-up
+        // (a resumed run starts with an empty dataset and warms up again).
+        if dataset.len() >= h.warmup_samples.max(h.batch_size).min(h.dataset_capacity) {
+            fed_since_warm += fed;
         }
+        updates_done += updates.len() as u64;
+        pending_updates = ((h.updates_per_sample * fed_since_warm as f64).floor() as u64).saturating_sub(updates_done);
         let mean = |f: fn(&UpdateStats) -> f32| {
             if updates.is_empty() { f32::NAN } else { updates.iter().map(f).sum::<f32>() / updates.len() as f32 }
         };

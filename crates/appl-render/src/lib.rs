@@ -13,6 +13,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
+pub mod chart;
+pub use chart::{Chart, Panel, chart_to_file};
+
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
 /// Why a drawing could not be made.
@@ -24,11 +27,11 @@ pub enum RenderError {
     Draw(String),
 }
 
-fn draw_err(e: impl std::fmt::Display) -> RenderError {
+pub(crate) fn draw_err(e: impl std::fmt::Display) -> RenderError {
     RenderError::Draw(e.to_string())
 }
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // The bundled font is valid; registration cannot fail for it.

@@ -21,6 +21,9 @@ pub struct BenchArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Feedback signals of the end-to-end training measurement.
+    #[arg(long, default_value_t = 1000)]
+    pub train_feedback: u64,
 }
 
 #[derive(serde::Serialize)]
@@ -41,7 +44,67 @@ struct Report {
     per_tick_us: PartCosts,
     stack_ticks_timed: u64,
     stack_success_rate: f64,
+    /// Discrete APPLE network updates alone (721 → 128 → 128 → 7 × 3 levels, the default batch,
+    /// forward + backward + Adam), one thread, per second.
+    update_steps_per_s: f64,
+    /// The same for continuous APPLE (critic, actor and α steps together).
+    continuous_update_steps_per_s: f64,
+    update_batch_size: usize,
+    /// End-to-end discrete APPLE training (simulation + planner + oracle + learning) on the BARN
+    /// training worlds with all cores, feedback signals per wall second.
+    train_feedback_per_s: f64,
+    train_threads: usize,
     build_profile: &'static str,
+}
+
+/// Network updates per second on random data of the right shapes.
+fn update_rate(method: appl_learn::Method, seconds: f64) -> Result<(f64, usize)> {
+    use appl_learn::dataset::Batch;
+    use appl_learn::observation::OBS_DIM;
+    use rand::Rng;
+    let levels = appl_learn::feedback::Levels::Discrete(3);
+    let hyper = appl_learn::train::Hyper::paper(method, levels);
+    let mut learner = hyper.learner(7, 0)?;
+    let mut rng = appl_world::seed::stream(0, &[1]);
+    let b = hyper.batch_size;
+    let batch = Batch {
+        size: b,
+        x: (0..b * OBS_DIM).map(|_| rng.random_range(-0.5..0.5)).collect(),
+        set: (0..b).map(|_| rng.random_range(0..7)).collect(),
+        theta: (0..b * 8).map(|_| rng.random_range(-1.0..1.0)).collect(),
+        value: (0..b).map(|_| rng.random_range(0.0..2.0)).collect(),
+        level: (0..b).map(|_| rng.random_range(0..3)).collect(),
+    };
+    for _ in 0..10 {
+        learner.update(&batch, &mut rng)?;
+    }
+    let t0 = Instant::now();
+    let mut n = 0u64;
+    while t0.elapsed().as_secs_f64() < seconds {
+        learner.update(&batch, &mut rng)?;
+        n += 1;
+    }
+    Ok((n as f64 / t0.elapsed().as_secs_f64(), b))
+}
+
+/// End-to-end training throughput with `threads` collectors.
+fn train_rate(threads: usize, budget: u64) -> Result<f64> {
+    use appl_learn::train::{Hyper, Progress, TrainSpec, train};
+    let method = appl_learn::Method::Discrete;
+    let spec = TrainSpec {
+        hyper: Hyper::paper(method, appl_learn::feedback::Levels::Discrete(3)),
+        library: ParamSet::library_all(),
+        worlds: std::sync::Arc::new("barn:train".parse::<WorldSpec>()?.load()?),
+        sim: SimConfig::default(),
+        nav: NavConfig::default(),
+        budget,
+        seed: 0,
+        threads,
+    };
+    let mut learner = spec.hyper.learner(spec.library.len(), 0)?;
+    let t0 = Instant::now();
+    let p = train(&spec, &mut learner, Progress::default(), &mut |_: &_, _: &_| std::ops::ControlFlow::Continue(()))?;
+    Ok(p.feedback as f64 / t0.elapsed().as_secs_f64())
 }
 
 #[derive(serde::Serialize, Default)]
@@ -153,6 +216,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         navfn: parts.navfn * per,
         dwa_and_move_base: parts.dwa_and_move_base * per,
     };
+    let (update_steps_per_s, update_batch_size) = update_rate(appl_learn::Method::Discrete, 3.0)?;
+    let (continuous_update_steps_per_s, _) = update_rate(appl_learn::Method::Continuous, 3.0)?;
+    let train_threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let train_feedback_per_s = train_rate(train_threads, args.train_feedback)?;
     let report = Report {
         worlds: worlds.len(),
         scan_us: scan_best,
@@ -164,6 +231,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         per_tick_us,
         stack_ticks_timed: ticks,
         stack_success_rate: successes as f64 / worlds.len().max(1) as f64,
+        update_steps_per_s,
+        continuous_update_steps_per_s,
+        update_batch_size,
+        train_feedback_per_s,
+        train_threads,
         build_profile: if cfg!(debug_assertions) { "debug" } else { "release" },
     };
     if args.json {
@@ -183,6 +255,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         println!(
             "  per 50 ms tick, µs: sim+laser {:.1} · scan projection {:.1} · local costmap {:.1} · global costmap {:.1} · navfn {:.1} · DWA+move_base {:.1}",
             p.sim_and_laser, p.scan_projection, p.local_costmap, p.global_costmap, p.navfn, p.dwa_and_move_base
+        );
+        println!(
+            "APPLE updates         disc {:.0}/s · cont {:.0}/s (batch {}, one thread)",
+            report.update_steps_per_s, report.continuous_update_steps_per_s, report.update_batch_size
+        );
+        println!(
+            "APPLE training        {:.1} feedback signals/s end to end ({} threads)",
+            report.train_feedback_per_s, report.train_threads
         );
         if cfg!(debug_assertions) {
             println!("(debug build: use `cargo run --release -- bench` for real figures)");

@@ -41,7 +41,7 @@ fn parse_one_world(spec: &str) -> Result<World> {
 /// `appl-results/`.
 pub fn main_job() -> Result<()> {
     let world = World::barn(0)?;
-    let params = appl_nav::params::ParamSet::default_dwa();
+    let params = crate::run::Chooser::Fixed(appl_nav::params::ParamSet::default_dwa());
     let sim_cfg = SimConfig::default();
     let seed = crate::run::run_seed(0, &world, 0);
     let (line, trace) =

@@ -4,6 +4,7 @@ mod bench;
 mod commands;
 mod files;
 mod run;
+mod train;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -24,6 +25,8 @@ enum Command {
     Simulate(commands::SimulateArgs),
     /// Drive the navigation stack (move_base + navfn + DWA) with a parameter set over worlds × runs.
     Run(run::RunArgs),
+    /// Train an APPLE parameter policy from (simulated) evaluative feedback on the BARN training worlds.
+    Train(train::TrainArgs),
     /// List the 8 APPLE parameters (ROS names, units, ranges, what each trades off) and the library θ1…θ7.
     Params {
         /// Print JSON.
@@ -42,11 +45,18 @@ enum Command {
 }
 
 fn main() {
+    // Network work runs on one thread per worker (multi-threaded small matrix products are
+    // slower on few cores); candle reads this variable. Worker pools set their sizes explicitly.
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        // SAFETY: no other thread exists yet.
+        unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         None => commands::main_job(),
         Some(Command::Simulate(args)) => commands::simulate(&args),
         Some(Command::Run(args)) => run::run(&args),
+        Some(Command::Train(args)) => train::train(&args),
         Some(Command::Worlds(cmd)) => commands::worlds(cmd),
         Some(Command::Params { json }) => commands::params(json),
         Some(Command::Scan(args)) => commands::scan(&args),

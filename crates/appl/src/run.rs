@@ -20,8 +20,12 @@ pub struct RunArgs {
     #[arg(long, default_value = "barn:test")]
     pub world: String,
     /// Parameter set: default, theta1..theta7, a library name, key=value,… or a .toml/.json file.
-    #[arg(long, default_value = "default")]
+    #[arg(long, default_value = "default", conflicts_with = "policy")]
     pub params: String,
+    /// Drive with a learned parameter policy instead (a model directory or its model.json),
+    /// re-choosing θ at 1 Hz without exploration.
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
     /// Runs per world.
     #[arg(long, default_value_t = 1)]
     pub runs: u64,
@@ -74,22 +78,88 @@ pub fn run_seed(base: u64, world: &World, run: u64) -> u64 {
     derive(base, &[label(&world.name), run])
 }
 
-/// Runs one episode with fixed θ.
+/// What picks θ during a run.
+pub enum Chooser {
+    /// One parameter set for the whole run.
+    Fixed(ParamSet),
+    /// A learned policy, asked at 1 Hz.
+    Policy(Box<Learned>),
+}
+
+/// A deployed model.
+pub struct Learned {
+    pub name: String,
+    pub policy: appl_learn::Policy,
+    pub library: Vec<ParamSet>,
+    pub normalization: appl_learn::observation::Normalization,
+}
+
+impl Chooser {
+    pub fn name(&self) -> &str {
+        match self {
+            Chooser::Fixed(p) => &p.name,
+            Chooser::Policy(l) => &l.name,
+        }
+    }
+
+    /// θ before the first choice.
+    fn initial(&self) -> &ParamSet {
+        match self {
+            Chooser::Fixed(p) => p,
+            Chooser::Policy(l) => &l.library[0],
+        }
+    }
+
+    /// Loads `--policy PATH`.
+    pub fn load_policy(path: &std::path::Path) -> Result<Chooser> {
+        let loaded = appl_learn::checkpoint::load(path).with_context(|| format!("--policy {}", path.display()))?;
+        Ok(Chooser::Policy(Box::new(Learned {
+            name: loaded.card.name,
+            policy: loaded.policy,
+            library: loaded.card.library,
+            normalization: loaded.card.hyper.normalization,
+        })))
+    }
+}
+
+/// Runs one episode with fixed θ or a learned policy.
 pub fn run_fixed(
     world: &World,
     sim_cfg: &SimConfig,
     nav_cfg: &NavConfig,
-    params: &ParamSet,
+    chooser: &Chooser,
     seed: u64,
     trace: bool,
 ) -> Result<(RunLine, Option<appl_sim::Trace>)> {
     let mut sim = Sim::new(sim_cfg.clone())?;
-    let mut nav = Navigator::new(nav_cfg.clone(), params, &sim_cfg.laser)?;
-    let out = run_episode(world, &mut sim, &mut nav, seed, &params.name, trace, &mut |_| None)?;
+    let mut nav = Navigator::new(nav_cfg.clone(), chooser.initial(), &sim_cfg.laser)?;
+    let mut choice_error = None;
+    let out = match chooser {
+        Chooser::Fixed(p) => run_episode(world, &mut sim, &mut nav, seed, &p.name, trace, &mut |_| None)?,
+        Chooser::Policy(l) => {
+            let mut x = vec![0.0f32; appl_learn::observation::OBS_DIM];
+            // Deployment draws no random numbers; the generator only satisfies the signature.
+            let mut rng = appl_world::seed::stream(seed, &[label("policy")]);
+            run_episode(world, &mut sim, &mut nav, seed, &l.name, trace, &mut |obs| {
+                let c = l.normalization.compact(obs.ranges, obs.local_goal_direction);
+                l.normalization.features_into(&c.ranges_mm, c.goal_direction, &mut x);
+                match l.policy.act(&x, appl_learn::Explore::None, &mut rng) {
+                    Ok(action) => Some(l.policy.apply(action, &l.library).0),
+                    Err(e) => {
+                        choice_error.get_or_insert(e);
+                        None
+                    }
+                }
+            })?
+        }
+    };
+    if let Some(e) = choice_error {
+        bail!("policy {}: {e}", chooser.name());
+    }
     let mb = &nav.move_base;
     let line = RunLine {
         world: world.name.clone(),
-        method: params.name.clone(),
+        method: chooser.name().to_string(),
         run: 0,
         record: out.record,
         plans: mb.plans_made,
@@ -136,7 +206,10 @@ pub fn summarize(method: &str, lines: &[RunLine]) -> Summary {
 pub fn run(args: &RunArgs) -> Result<()> {
     let spec: WorldSpec = args.world.parse()?;
     let worlds = spec.load()?;
-    let params = ParamSet::parse(&args.params).with_context(|| format!("--params {}", args.params))?;
+    let chooser = match &args.policy {
+        Some(path) => Chooser::load_policy(path)?,
+        None => Chooser::Fixed(ParamSet::parse(&args.params).with_context(|| format!("--params {}", args.params))?),
+    };
     if args.runs == 0 {
         bail!("--runs must be at least 1");
     }
@@ -163,12 +236,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let mut failure = None;
     std::thread::scope(|scope| -> Result<()> {
         let jobs = &jobs;
-        let (worlds, sim_cfg, nav_cfg, params) = (&worlds, &sim_cfg, &nav_cfg, &params);
+        let (worlds, sim_cfg, nav_cfg, chooser) = (&worlds, &sim_cfg, &nav_cfg, &chooser);
         scope.spawn(move || {
             pool.install(|| {
                 jobs.iter().enumerate().par_bridge().for_each_with(tx, |tx, (i, &(w, r))| {
                     let world = &worlds[w];
-                    let result = run_fixed(world, sim_cfg, nav_cfg, params, run_seed(args.seed, world, r), want_trace)
+                    let result = run_fixed(world, sim_cfg, nav_cfg, chooser, run_seed(args.seed, world, r), want_trace)
                         .map(|(mut line, t)| {
                             line.run = r;
                             (line, t)
@@ -209,7 +282,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if let Some(e) = failure {
         return Err(e);
     }
-    let summary = summarize(&params.name, &lines);
+    let summary = summarize(chooser.name(), &lines);
     if args.json {
         println!("{}", serde_json::to_string(&serde_json::json!({ "summary": summary }))?);
     } else {

@@ -240,3 +240,111 @@ fn nav_config_files_override_settings_and_bad_keys_are_named() {
     assert!(err.contains("bad.toml") && err.contains("meter_scoring"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn train_writes_a_model_curve_and_checkpoint_that_run_policy_deploys_and_resume_continues() {
+    let dir = temp_dir("train");
+    let out = dir.join("disc");
+    let o = appl(&[
+        "train",
+        "--method",
+        "apple-disc",
+        "--levels",
+        "3",
+        "--feedback",
+        "60",
+        "--world",
+        "barn:0,barn:7",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--threads",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in ["model.json", "model.safetensors", "curve.csv", "curve.png", "curve.svg"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let card: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("model.json")).unwrap()).unwrap();
+    assert_eq!(card["name"], "apple-disc-l3");
+    assert_eq!(card["progress"]["feedback"], 60);
+    assert_eq!(card["library"].as_array().unwrap().len(), 7);
+    let curve = std::fs::read_to_string(out.join("curve.csv")).unwrap();
+    assert!(curve.starts_with("feedback,") && curve.lines().count() >= 2, "{curve}");
+
+    // A second `train` into the same directory refuses to overwrite; --resume continues.
+    let again = appl(&["train", "--feedback", "60", "--world", "barn:0", "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(!again.status.success() && stderr(&again).contains("--resume"), "{}", stderr(&again));
+    let resumed = appl(&[
+        "train",
+        "--feedback",
+        "100",
+        "--world",
+        "barn:0",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--resume",
+    ]);
+    assert!(resumed.status.success(), "{}", stderr(&resumed));
+    let card: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("model.json")).unwrap()).unwrap();
+    assert!(card["progress"]["feedback"].as_u64().unwrap() >= 100);
+
+    // Deploy: same JSON lines as with --params, method = the model's name, θ changes recorded.
+    let trace = dir.join("t.json");
+    let o = appl(&[
+        "run",
+        "--world",
+        "barn:0",
+        "--policy",
+        out.to_str().unwrap(),
+        "--json",
+        "--trace",
+        trace.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let first: serde_json::Value = serde_json::from_str(stdout(&o).lines().next().unwrap()).unwrap();
+    assert_eq!(first["method"], "apple-disc-l3");
+    let t: serde_json::Value = serde_json::from_slice(&std::fs::read(&trace).unwrap()).unwrap();
+    let names: std::collections::BTreeSet<String> =
+        t["samples"].as_array().unwrap().iter().map(|s| s["params"].as_str().unwrap().to_string()).collect();
+    assert!(names.iter().all(|n| n.starts_with("theta")), "{names:?}");
+
+    // A corrupt model is a clear error naming the file.
+    let w = out.join("model.safetensors");
+    let bytes = std::fs::read(&w).unwrap();
+    std::fs::write(&w, &bytes[..100]).unwrap();
+    let o = appl(&["run", "--world", "barn:0", "--policy", out.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("model.safetensors"), "{}", stderr(&o));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn train_rejects_bad_flags_and_files_naming_them() {
+    let dir = temp_dir("train-bad");
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec!["--levels".into(), "1".into()], "levels"),
+        (vec!["--method".into(), "dqn".into()], "method"),
+        (vec!["--feedback".into(), "0".into()], "--feedback"),
+    ];
+    for (extra, needle) in cases {
+        let mut args =
+            vec!["train".to_string(), "--out".into(), dir.join("x").to_str().unwrap().into(), "--quiet".into()];
+        args.extend(extra);
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = appl(&refs);
+        assert!(!o.status.success() && stderr(&o).contains(needle), "{needle}: {}", stderr(&o));
+    }
+    let hyper = dir.join("h.toml");
+    std::fs::write(&hyper, "batch_sise = 64\n").unwrap();
+    let o = appl(&["train", "--hyper", hyper.to_str().unwrap(), "--out", dir.join("y").to_str().unwrap(), "--quiet"]);
+    assert!(!o.status.success() && stderr(&o).contains("batch_sise"), "{}", stderr(&o));
+    std::fs::write(&hyper, "updates_per_sample = nan\n").unwrap();
+    let o = appl(&["train", "--hyper", hyper.to_str().unwrap(), "--out", dir.join("y").to_str().unwrap(), "--quiet"]);
+    assert!(!o.status.success() && stderr(&o).contains("updates_per_sample"), "{}", stderr(&o));
+    let lib = dir.join("lib.toml");
+    std::fs::write(&lib, "[fast]\nmax_vel_x = -1.0\n").unwrap();
+    let o = appl(&["train", "--library", lib.to_str().unwrap(), "--out", dir.join("z").to_str().unwrap(), "--quiet"]);
+    assert!(!o.status.success() && stderr(&o).contains("max_vel_x") && stderr(&o).contains("fast"), "{}", stderr(&o));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

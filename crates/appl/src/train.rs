@@ -1,0 +1,342 @@
+//! `appl train`: APPLE's online training on the BARN training worlds, with a progress bar, a
+//! learning curve (CSV + PNG) and checkpoints in the output directory.
+
+use crate::files::write_atomic;
+use anyhow::{Context, Result, bail};
+use appl_learn::checkpoint::{self, ModelCard, current_ranges};
+use appl_learn::feedback::Levels;
+use appl_learn::policy::{Learner, Method};
+use appl_learn::train::{Hyper, Progress, RoundStats, TrainSpec, train as train_loop};
+use appl_nav::move_base::NavConfig;
+use appl_nav::params::ParamSet;
+use appl_world::spec::WorldSpec;
+use clap::Args;
+use std::collections::BTreeMap;
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// apple-disc (library + DQN-like head, ε-greedy) or apple-cont (actor–critic over the box).
+    #[arg(long, default_value = "apple-disc")]
+    pub method: String,
+    /// Feedback levels: 2, 3, 5, 10, … or inf (continuous feedback).
+    #[arg(long, default_value = "3")]
+    pub levels: String,
+    /// Feedback signals to collect in total (the paper: 2500000).
+    #[arg(long, default_value_t = 20_000)]
+    pub feedback: u64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output directory (model.json, model.safetensors, curve.csv, curve.png).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Training worlds.
+    #[arg(long, default_value = "barn:train")]
+    pub world: String,
+    /// A parameter library file (JSON list of {name, values} or TOML tables of key = value);
+    /// default θ1…θ7.
+    #[arg(long)]
+    pub library: Option<PathBuf>,
+    /// A TOML file overriding hyperparameters (the fields of the model card's `hyper`).
+    #[arg(long)]
+    pub hyper: Option<PathBuf>,
+    /// Collector threads (default: all cores); a run is deterministic for a seed and this count.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Continue from the checkpoint in --out up to --feedback signals.
+    #[arg(long)]
+    pub resume: bool,
+    /// Save a checkpoint every this many feedback signals (default: a tenth of the budget).
+    #[arg(long)]
+    pub checkpoint_every: Option<u64>,
+    /// Laser and actuation noise.
+    #[arg(long, value_enum, default_value = "on")]
+    pub noise: crate::commands::Switch,
+    /// A TOML file overriding navigation-stack settings.
+    #[arg(long)]
+    pub nav_config: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Reads a library file.
+pub fn load_library(path: &Path) -> Result<Vec<ParamSet>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let sets: Vec<ParamSet> = if path.extension().is_some_and(|e| e == "json") {
+        serde_json::from_str(&text).with_context(|| format!("library {}", path.display()))?
+    } else {
+        let tables: BTreeMap<String, BTreeMap<String, f64>> =
+            toml::from_str(&text).with_context(|| format!("library {}", path.display()))?;
+        tables
+            .iter()
+            .map(|(name, map)| {
+                ParamSet::from_map(name, map).with_context(|| format!("library {}: set `{name}`", path.display()))
+            })
+            .collect::<Result<_>>()?
+    };
+    if sets.is_empty() {
+        bail!("library {}: no parameter sets", path.display());
+    }
+    if sets.len() > 256 {
+        bail!("library {}: {} sets, at most 256 are supported", path.display(), sets.len());
+    }
+    for s in &sets {
+        s.validate().with_context(|| format!("library {}: set `{}`", path.display(), s.name))?;
+    }
+    Ok(sets)
+}
+
+fn load_hyper(base: Hyper, path: &Path) -> Result<Hyper> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let overrides: toml::Table =
+        toml::from_str(&text).with_context(|| format!("hyperparameters {}", path.display()))?;
+    let mut merged = toml::Table::try_from(&base).context("hyperparameters serialise")?;
+    for (k, v) in overrides {
+        if !merged.contains_key(&k) {
+            bail!("hyperparameters {}: unknown field `{k}`", path.display());
+        }
+        merged.insert(k, v);
+    }
+    let hyper: Hyper = merged.try_into().with_context(|| format!("hyperparameters {}", path.display()))?;
+    hyper.validate().map_err(|m| anyhow::anyhow!("hyperparameters {}: {m}", path.display()))?;
+    Ok(hyper)
+}
+
+/// The learning-curve columns.
+const CURVE_HEADER: &str = "feedback,periods,episodes,updates,wall_s,epsilon,alpha,entropy,loss,mean_feedback,episodes_ended,success_rate,mean_time_s,dataset_len";
+
+fn curve_row(s: &RoundStats, wall_s: f64) -> String {
+    let p = &s.progress;
+    format!(
+        "{},{},{},{},{:.2},{:.4},{:.5},{:.4},{:.5},{:.4},{},{:.4},{:.3},{}",
+        p.feedback,
+        p.periods,
+        p.episodes,
+        p.updates,
+        wall_s,
+        s.epsilon,
+        s.alpha,
+        s.entropy,
+        s.loss,
+        s.mean_feedback,
+        s.episodes_ended,
+        s.success_rate,
+        s.mean_time_s,
+        s.dataset_len
+    )
+}
+
+fn plot_curve(dir: &Path, title: &str, rows: &[String], method: Method) -> Result<()> {
+    let cols: Vec<Vec<f64>> =
+        rows.iter().map(|r| r.split(',').map(|v| v.parse::<f64>().unwrap_or(f64::NAN)).collect()).collect();
+    let col = |i: usize| -> Vec<(f64, f64)> { cols.iter().map(|c| (c[0], c[i])).collect() };
+    // Smooth the noisy per-round means over a window of rounds.
+    let smooth = |pts: Vec<(f64, f64)>| -> Vec<(f64, f64)> {
+        let w = (pts.len() / 40).max(1);
+        (0..pts.len())
+            .map(|i| {
+                let lo = i.saturating_sub(w);
+                let vals: Vec<f64> = pts[lo..=i].iter().map(|p| p.1).filter(|v| v.is_finite()).collect();
+                (pts[i].0, if vals.is_empty() { f64::NAN } else { vals.iter().sum::<f64>() / vals.len() as f64 })
+            })
+            .collect()
+    };
+    use appl_render::{Chart, Panel};
+    let explore = match method {
+        Method::Discrete => Panel { y_label: "ε".into(), series: vec![("ε".into(), col(5))] },
+        Method::Continuous => Panel { y_label: "α (temperature)".into(), series: vec![("α".into(), col(6))] },
+    };
+    let chart = Chart {
+        title: title.into(),
+        x_label: "feedback signals".into(),
+        columns: 2,
+        panels: vec![
+            Panel {
+                y_label: "mean feedback e (m/s)".into(),
+                series: vec![("per round (smoothed)".into(), smooth(col(9)))],
+            },
+            Panel { y_label: "F_φ loss".into(), series: vec![("smoothed".into(), smooth(col(8)))] },
+            Panel { y_label: "episode success rate".into(), series: vec![("smoothed".into(), smooth(col(11)))] },
+            explore,
+        ],
+    };
+    for ext in ["png", "svg"] {
+        let path = dir.join(format!("curve.{ext}"));
+        crate::files::with_atomic(&path, |tmp| appl_render::chart_to_file(&chart, tmp).map_err(Into::into))?;
+    }
+    Ok(())
+}
+
+/// The model's display name: `apple-disc-l3`, `apple-cont-linf`.
+pub fn model_name(method: Method, levels: Levels) -> String {
+    format!("{method}-l{levels}")
+}
+
+pub fn train(args: &TrainArgs) -> Result<()> {
+    let method: Method = args.method.parse().map_err(anyhow::Error::msg).context("--method")?;
+    let levels: Levels = args.levels.parse().map_err(anyhow::Error::msg).context("--levels")?;
+    let out = args.out.clone().unwrap_or_else(|| crate::default_results_dir().join(model_name(method, levels)));
+    let card_file = out.join("model.json");
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if threads == 0 {
+        bail!("--threads must be at least 1");
+    }
+    if args.feedback == 0 {
+        bail!("--feedback must be at least 1");
+    }
+    let worlds = args.world.parse::<WorldSpec>()?.load()?;
+    let nav = match &args.nav_config {
+        Some(p) => crate::run::load_nav_config(p)?,
+        None => NavConfig::default(),
+    };
+    let (mut learner, mut card, progress) = if args.resume {
+        let loaded = checkpoint::load(&card_file).with_context(|| format!("--resume from {}", out.display()))?;
+        if loaded.card.method != method || loaded.card.hyper.levels != levels {
+            bail!(
+                "--resume: {} holds {} with {} levels, not {} with {} levels",
+                card_file.display(),
+                loaded.card.method,
+                loaded.card.hyper.levels,
+                method,
+                levels
+            );
+        }
+        let p = loaded.card.progress.clone();
+        (loaded.learner, loaded.card, p)
+    } else {
+        if card_file.exists() {
+            bail!("{} already holds a model: pass --resume to continue it, or choose another --out", out.display());
+        }
+        let library = match &args.library {
+            Some(p) => load_library(p)?,
+            None => ParamSet::library_all(),
+        };
+        let mut hyper = Hyper::paper(method, levels);
+        if let Some(p) = &args.hyper {
+            hyper = load_hyper(hyper, p)?;
+            if hyper.method != method || hyper.levels != levels {
+                bail!("--hyper {}: method and levels come from --method and --levels", p.display());
+            }
+        }
+        let learner = hyper.learner(library.len(), args.seed)?;
+        let card = ModelCard {
+            format: String::new(),
+            name: model_name(method, levels),
+            method,
+            library,
+            param_ranges: current_ranges(),
+            hyper,
+            seed: args.seed,
+            threads,
+            budget: args.feedback,
+            worlds: args.world.clone(),
+            progress: Progress::default(),
+            wall_s: 0.0,
+            code_version: env!("CARGO_PKG_VERSION").to_string(),
+            weights: String::new(),
+            weights_bytes: 0,
+            weights_fnv1a: String::new(),
+        };
+        (learner, card, Progress::default())
+    };
+    if progress.feedback >= args.feedback {
+        println!(
+            "{} already has {} feedback signals (≥ --feedback {}); nothing to do",
+            out.display(),
+            progress.feedback,
+            args.feedback
+        );
+        return Ok(());
+    }
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    card.budget = args.feedback;
+    card.threads = threads;
+    let spec = TrainSpec {
+        hyper: card.hyper.clone(),
+        library: card.library.clone(),
+        worlds: Arc::new(worlds),
+        sim: crate::commands::sim_config(args.noise),
+        nav,
+        budget: args.feedback,
+        seed: card.seed,
+        threads,
+    };
+    let curve_file = out.join("curve.csv");
+    let mut rows: Vec<String> = if args.resume {
+        std::fs::read_to_string(&curve_file).map(|t| t.lines().skip(1).map(String::from).collect()).unwrap_or_default()
+    } else {
+        Vec::new()
+    };
+    let every = args.checkpoint_every.unwrap_or((args.feedback / 10).max(1000));
+    let bar = if args.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(args.feedback);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} feedback ({per_sec}, eta {eta}) {msg}",
+            )
+            .expect("a valid template")
+            .progress_chars("=> "),
+        );
+        b.set_position(progress.feedback);
+        b
+    };
+    let start = Instant::now();
+    let wall_before = card.wall_s;
+    let mut last_saved = progress.feedback;
+    let mut save_error = None;
+    let title = format!("{} on {} (seed {})", card.name, args.world, card.seed);
+    let mut observer = |s: &RoundStats, learner: &Learner| -> ControlFlow<()> {
+        let wall = wall_before + start.elapsed().as_secs_f64();
+        rows.push(curve_row(s, wall));
+        bar.set_position(s.progress.feedback);
+        let explore = match method {
+            Method::Discrete => format!("ε {:.3}", s.epsilon),
+            Method::Continuous => format!("α {:.4}", s.alpha),
+        };
+        bar.set_message(format!(
+            "{explore}  e {:.3}  loss {:.4}  success {:.0}%",
+            s.mean_feedback,
+            s.loss,
+            100.0 * s.success_rate
+        ));
+        if s.progress.feedback - last_saved >= every || s.progress.feedback >= args.feedback {
+            last_saved = s.progress.feedback;
+            let mut c = card.clone();
+            c.progress = s.progress.clone();
+            c.wall_s = wall;
+            let saved = checkpoint::save(&card_file, &c, learner)
+                .map_err(anyhow::Error::from)
+                .and_then(|()| write_atomic(&curve_file, format!("{CURVE_HEADER}\n{}\n", rows.join("\n")).as_bytes()))
+                .and_then(|()| plot_curve(&out, &title, &rows, method));
+            if let Err(e) = saved {
+                save_error = Some(e);
+                return ControlFlow::Break(());
+            }
+        }
+        ControlFlow::Continue(())
+    };
+    let progress = train_loop(&spec, &mut learner, progress, &mut observer)?;
+    bar.finish();
+    if let Some(e) = save_error {
+        return Err(e.context("saving the checkpoint"));
+    }
+    let wall = start.elapsed().as_secs_f64();
+    println!(
+        "{}: {} feedback signals, {} episodes ({:.1}% success), {} updates in {:.1} s ({:.1} feedback/s); model in {}",
+        card.name,
+        progress.feedback,
+        progress.episodes,
+        100.0 * progress.successes as f64 / progress.episodes.max(1) as f64,
+        progress.updates,
+        wall,
+        (progress.feedback as f64) / wall.max(1e-9),
+        card_file.display()
+    );
+    Ok(())
+}

@@ -1,5 +1,6 @@
 //! Runs a fixed number of controller ticks of Default DWA in one BARN world: a deterministic
 //! workload for instruction-count profiling (`valgrind --tool=callgrind`).
+//! Arguments: world index (0), ticks (300), parameter set (default).
 use appl_nav::move_base::NavConfig;
 use appl_nav::navigator::{Navigator, Planner};
 use appl_nav::params::ParamSet;
@@ -10,9 +11,10 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let world = World::barn(args.next().map_or(0, |s| s.parse().unwrap())).unwrap();
     let ticks: usize = args.next().map_or(300, |s| s.parse().unwrap());
+    let params = args.next().map_or_else(ParamSet::default_dwa, |s| ParamSet::parse(&s).unwrap());
     let cfg = SimConfig::default();
     let mut sim = Sim::new(cfg.clone()).unwrap();
-    let mut nav = Navigator::new(NavConfig::default(), &ParamSet::default_dwa(), &cfg.laser).unwrap();
+    let mut nav = Navigator::new(NavConfig::default(), &params, &cfg.laser).unwrap();
     let mut obs = sim.reset(&world, 0);
     nav.reset(&world, &obs);
     if std::env::var("NO_CLEARANCE").is_ok() {

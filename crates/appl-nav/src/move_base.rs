@@ -201,6 +201,7 @@ impl MoveBase {
             navfn.reference = true;
             local_planner.tp.grid_evaluation = crate::mapgrid::Evaluation::Eager;
             local_planner.tp.use_clearance = false;
+            local_planner.tp.use_outline_cache = false;
         }
         let mut recoveries = vec![Recovery::ConservativeReset];
         if cfg.clearing_rotation_allowed {

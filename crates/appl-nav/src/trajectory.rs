@@ -92,12 +92,26 @@ impl Default for PlannerConfig {
 }
 
 /// One rollout: the sample velocity, its cost (negative: invalid) and its points.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Debug, Default, PartialEq)]
 pub struct Trajectory {
     pub xv: f64,
     pub thetav: f64,
     pub cost: f64,
     pub points: Vec<[f64; 3]>,
+}
+
+impl Clone for Trajectory {
+    fn clone(&self) -> Self {
+        Trajectory { xv: self.xv, thetav: self.thetav, cost: self.cost, points: self.points.clone() }
+    }
+
+    /// Reuses `self`'s allocation (the planner keeps its best rollout this way).
+    fn clone_from(&mut self, other: &Self) {
+        self.xv = other.xv;
+        self.thetav = other.thetav;
+        self.cost = other.cost;
+        self.points.clone_from(&other.points);
+    }
 }
 
 /// Velocity state `(vx, vy, ω)`.
@@ -140,6 +154,9 @@ pub struct TrajectoryPlanner {
     blocks_for: (usize, usize),
     /// Cells within which every outline cell of the footprint lies, from the footprint centre.
     outline_reach: usize,
+    /// Look outline walks up by vertex cells (exact; off = the straightforward walk every time).
+    pub use_outline_cache: bool,
+    outline_cache: OutlineCache,
     pub rollouts: Vec<Trajectory>,
     scratch: Trajectory,
 }
@@ -169,6 +186,8 @@ impl TrajectoryPlanner {
             blocks_nx: 0,
             blocks_for: (0, 0),
             outline_reach,
+            use_outline_cache: true,
+            outline_cache: OutlineCache::default(),
             rollouts: vec![],
             scratch: Trajectory::default(),
             cfg: cfg.clone(),
@@ -225,6 +244,7 @@ impl TrajectoryPlanner {
         if self.use_clearance {
             self.rebuild_busy_blocks(costmap);
         }
+        self.outline_cache.clear();
         self.rollouts.clear();
         self.create_trajectories(costmap, pose, vel)
     }
@@ -250,14 +270,14 @@ impl TrajectoryPlanner {
             let mut vx_samp = min_vx;
             for _ in 0..c.vx_samples {
                 let t = self.generate(costmap, pose, vel, vx_samp, 0.0);
-                if better(&t, &best) {
-                    best = t;
+                if better(t, &best) {
+                    best.clone_from(t);
                 }
                 let mut vth_samp = min_vth;
                 for _ in 0..c.vtheta_samples.saturating_sub(1) {
                     let t = self.generate(costmap, pose, vel, vx_samp, vth_samp);
-                    if better(&t, &best) {
-                        best = t;
+                    if better(t, &best) {
+                        best.clone_from(t);
                     }
                     vth_samp += dvth;
                 }
@@ -285,7 +305,7 @@ impl TrajectoryPlanner {
                         // Reproduced literally, including the left/right naming swap **[quirk]**:
                         // a right turn (ω < 0) is refused by `stuck_left`, a left turn by `stuck_right`.
                         if (vth_samp < 0.0 && !self.stuck_left) || (vth_samp > 0.0 && !self.stuck_right) {
-                            best = t;
+                            best.clone_from(&self.scratch);
                             heading_dist = ahead;
                         }
                     }
@@ -315,7 +335,7 @@ impl TrajectoryPlanner {
         }
 
         // Escape: back up blindly, whatever the cost.
-        let mut best = self.generate(costmap, pose, vel, c.escape_vel, 0.0);
+        let mut best = self.generate(costmap, pose, vel, c.escape_vel, 0.0).clone();
         self.reset_oscillation_flags_if_moved(x, y);
         if !self.escaping && best.cost > -2.0 {
             self.escape = [x, y, theta];
@@ -364,8 +384,24 @@ impl TrajectoryPlanner {
     /// [`footprint_cost`] at a rollout pose whose centre is in cell `(cx, cy)`: 0 without walking
     /// the outline when every block within the outline's reach is free and on the map (the same
     /// result: every outline cell lies within `outline_reach` cells of the centre cell).
+    #[cfg(test)]
+    fn step_footprint_cost(&mut self, costmap: &Costmap2D, cx: usize, cy: usize, x: f64, y: f64, th: f64) -> f64 {
+        self.step_footprint_cost_sc(costmap, cx, cy, x, y, th, th.sin_cos())
+    }
+
+    /// [`Self::step_footprint_cost`] with θ's (sin, cos) already at hand.
+    #[allow(clippy::too_many_arguments)]
     #[inline]
-    fn step_footprint_cost(&self, costmap: &Costmap2D, cx: usize, cy: usize, x: f64, y: f64, th: f64) -> f64 {
+    fn step_footprint_cost_sc(
+        &mut self,
+        costmap: &Costmap2D,
+        cx: usize,
+        cy: usize,
+        x: f64,
+        y: f64,
+        th: f64,
+        sc: (f64, f64),
+    ) -> f64 {
         let (nx, ny) = (costmap.size_x(), costmap.size_y());
         if self.use_clearance && self.blocks_for == (nx, ny) {
             let r = self.outline_reach;
@@ -380,18 +416,22 @@ impl TrajectoryPlanner {
                 }
             }
         }
-        footprint_cost(costmap, &self.footprint, x, y, th)
+        if self.use_outline_cache && (3..=CACHED_VERTICES).contains(&self.footprint.len()) {
+            self.outline_cache.cost(costmap, &self.footprint, x, y, sc)
+        } else {
+            footprint_cost(costmap, &self.footprint, x, y, th)
+        }
     }
 
     /// `generateTrajectory` for sample `(vx_samp, 0, vth_samp)` from `pose` at velocity `vel`.
-    pub fn generate(
+    pub(crate) fn generate(
         &mut self,
         costmap: &Costmap2D,
         pose: [f64; 3],
         vel: Vel,
         vx_samp: f64,
         vth_samp: f64,
-    ) -> Trajectory {
+    ) -> &Trajectory {
         let c = &self.cfg;
         let vmag = vx_samp.abs(); // hypot(vx, 0)
         // [quirk] the angular term is not multiplied by sim_time.
@@ -419,7 +459,8 @@ impl TrajectoryPlanner {
                 valid = false;
                 break;
             };
-            let fc = self.step_footprint_cost(costmap, cx, cy, x, y, th);
+            let (sin_th, cos_th) = th.sin_cos();
+            let fc = self.step_footprint_cost_sc(costmap, cx, cy, x, y, th, (sin_th, cos_th));
             if fc < 0.0 {
                 traj.cost = -1.0;
                 valid = false;
@@ -439,8 +480,14 @@ impl TrajectoryPlanner {
             vx = ramp(vx_samp, vx, acc_x, dt);
             vy = ramp(0.0, vy, acc_y, dt);
             vth = ramp(vth_samp, vth, acc_th, dt);
-            x += (vx * th.cos() + vy * (std::f64::consts::FRAC_PI_2 + th).cos()) * dt;
-            y += (vx * th.sin() + vy * (std::f64::consts::FRAC_PI_2 + th).sin()) * dt;
+            if vy == 0.0 {
+                // A differential drive has no lateral velocity: the vy terms are exactly 0.
+                x += (vx * cos_th) * dt;
+                y += (vx * sin_th) * dt;
+            } else {
+                x += (vx * cos_th + vy * (std::f64::consts::FRAC_PI_2 + th).cos()) * dt;
+                y += (vx * sin_th + vy * (std::f64::consts::FRAC_PI_2 + th).sin()) * dt;
+            }
             th += vth * dt;
         }
         if valid {
@@ -449,13 +496,13 @@ impl TrajectoryPlanner {
         if self.record_rollouts {
             self.rollouts.push(traj.clone());
         }
-        let out = traj.clone();
         self.scratch = traj;
-        out
+        &self.scratch
     }
 
     /// `checkTrajectory`: is the rollout of this sample valid (cost ≥ 0)?
     pub fn check_trajectory(&mut self, costmap: &Costmap2D, pose: [f64; 3], vel: Vel, vx: f64, vth: f64) -> bool {
+        self.outline_cache.clear();
         self.generate(costmap, pose, vel, vx, vth).cost >= 0.0
     }
 }
@@ -480,20 +527,40 @@ pub fn footprint_cost(costmap: &Costmap2D, footprint: &[[f64; 2]], x: f64, y: f6
             v => v as f64,
         };
     }
-    let (s, c) = th.sin_cos();
-    let vertex = |p: &[f64; 2]| costmap.world_to_map(x + p[0] * c - p[1] * s, y + p[0] * s + p[1] * c);
-    let Some(first) = vertex(&footprint[0]) else { return -1.0 };
-    let mut a = first;
+    let mut verts = Vec::with_capacity(n);
+    let all_on_map = outline_vertices(costmap, footprint, x, y, th.sin_cos(), &mut verts);
+    outline_cost(costmap, &verts, all_on_map)
+}
+
+/// The map cells of the footprint's vertices at pose (x, y, θ), up to the first one that falls
+/// off the map; returns whether all are on it.
+fn outline_vertices(
+    costmap: &Costmap2D,
+    footprint: &[[f64; 2]],
+    x: f64,
+    y: f64,
+    (s, c): (f64, f64),
+    out: &mut Vec<(usize, usize)>,
+) -> bool {
+    out.clear();
+    for p in footprint {
+        match costmap.world_to_map(x + p[0] * c - p[1] * s, y + p[0] * s + p[1] * c) {
+            Some(v) => out.push(v),
+            None => return false,
+        }
+    }
+    true
+}
+
+/// The outline walk of `footprintCost` over known vertex cells: the edges between consecutive
+/// vertices (and the closing edge when `closed`), in order, stopping at the first lethal (−1)
+/// or unknown (−2) cell; −1 if the outline is not closed because a vertex fell off the map
+/// (ROS computes each vertex just before walking to it, so the edges before it count first).
+fn outline_cost(costmap: &Costmap2D, verts: &[(usize, usize)], closed: bool) -> f64 {
     let mut best = 0u8;
-    for i in 0..n {
-        let b = if i + 1 < n {
-            match vertex(&footprint[i + 1]) {
-                Some(b) => b,
-                None => return -1.0,
-            }
-        } else {
-            first
-        };
+    let edges = if closed { verts.len() } else { verts.len().saturating_sub(1) };
+    for i in 0..edges {
+        let (a, b) = (verts[i], verts[(i + 1) % verts.len()]);
         let mut failure = 0.0;
         line_cells(a.0 as i64, a.1 as i64, b.0 as i64, b.1 as i64, |cx, cy| {
             match costmap.cost(cx as usize, cy as usize) {
@@ -514,9 +581,76 @@ pub fn footprint_cost(costmap: &Costmap2D, footprint: &[[f64; 2]], x: f64, y: f6
         if failure < 0.0 {
             return failure;
         }
-        a = b;
     }
-    best as f64
+    if closed { best as f64 } else { -1.0 }
+}
+
+/// Outline costs keyed by the footprint's vertex cells. The walk depends on nothing else (for
+/// one costmap state), and neighbouring rollout points — within one rollout and across the
+/// samples that all start at the robot — mostly share their vertex cells, so most walks are
+/// looked up instead. Direct-mapped; a generation counter empties it in O(1).
+#[derive(Clone, Debug)]
+struct OutlineCache {
+    slots: Vec<OutlineSlot>,
+    generation: u32,
+    verts: Vec<(usize, usize)>,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct OutlineSlot {
+    generation: u32,
+    key: [u32; CACHED_VERTICES * 2],
+    cost: f64,
+}
+
+/// Footprints with more vertices are walked uncached.
+const CACHED_VERTICES: usize = 8;
+const OUTLINE_SLOTS: usize = 4096;
+
+impl Default for OutlineCache {
+    fn default() -> Self {
+        OutlineCache { slots: vec![OutlineSlot::default(); OUTLINE_SLOTS], generation: 1, verts: Vec::new() }
+    }
+}
+
+impl OutlineCache {
+    /// Forget everything (the costmap may have changed).
+    fn clear(&mut self) {
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            self.slots.iter_mut().for_each(|s| s.generation = 0);
+            self.generation = 1;
+        }
+    }
+
+    /// [`footprint_cost`], exactly, for a pose whose centre is on the map and a footprint of
+    /// 3 to [`CACHED_VERTICES`] vertices.
+    /// `sc` = (sin θ, cos θ).
+    fn cost(&mut self, costmap: &Costmap2D, footprint: &[[f64; 2]], x: f64, y: f64, sc: (f64, f64)) -> f64 {
+        debug_assert!((3..=CACHED_VERTICES).contains(&footprint.len()));
+        let mut verts = std::mem::take(&mut self.verts);
+        let cost = if outline_vertices(costmap, footprint, x, y, sc, &mut verts) {
+            let mut key = [u32::MAX; CACHED_VERTICES * 2];
+            let mut h: u64 = 0x9E37_79B9_7F4A_7C15;
+            for (i, &(vx, vy)) in verts.iter().enumerate() {
+                key[2 * i] = vx as u32;
+                key[2 * i + 1] = vy as u32;
+                h = (h ^ ((vx as u64) << 32 | vy as u64)).wrapping_mul(0x0000_0100_0000_01B3).rotate_left(29);
+            }
+            let slot = &mut self.slots[(h ^ (h >> 32)) as usize % OUTLINE_SLOTS];
+            if slot.generation == self.generation && slot.key == key {
+                slot.cost
+            } else {
+                let cost = outline_cost(costmap, &verts, true);
+                *slot = OutlineSlot { generation: self.generation, key, cost };
+                cost
+            }
+        } else {
+            outline_cost(costmap, &verts, false)
+        };
+        self.verts = verts;
+        cost
+    }
 }
 
 /// `FootprintHelper::getFootprintCells(…, fill = true)`: outline with its own Bresenham, then the
@@ -794,6 +928,43 @@ mod tests {
             shortcuts += far as usize;
         }
         assert!(shortcuts > 300, "{shortcuts}");
+    }
+
+    #[test]
+    fn outline_cache_gives_the_same_footprint_costs_as_walking_every_outline() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut map = open_costmap();
+        for _ in 0..2_000 {
+            let (x, y) = (rng.random_range(0..200), rng.random_range(0..200));
+            map.set_cost(x, y, [LETHAL, NO_INFORMATION, 253, 180, 30, 1][rng.random_range(0..6)]);
+        }
+        let fp = jackal_footprint();
+        let mut cache = OutlineCache::default();
+        let (mut hits, mut off_map) = (0, 0);
+        let mut last: (f64, f64, f64) = (0.0, 0.0, 0.0);
+        for i in 0..20_000 {
+            // Half the poses are a small step from the previous one, as along a rollout; some
+            // reach past the map's edge.
+            let (x, y, th) = if i % 2 == 1 {
+                (last.0 + rng.random_range(-0.02..0.02), last.1 + rng.random_range(-0.02..0.02), last.2 + 0.01)
+            } else {
+                (rng.random_range(-5.2..5.2), rng.random_range(-5.2..5.2), rng.random_range(-3.2..3.2))
+            };
+            last = (x, y, th);
+            if map.world_to_map(x, y).is_none() {
+                continue;
+            }
+            let before = cache.slots.iter().filter(|s| s.generation == cache.generation).count();
+            let cached = cache.cost(&map, &fp, x, y, th.sin_cos());
+            hits += (cache.slots.iter().filter(|s| s.generation == cache.generation).count() == before) as usize;
+            off_map += (cache.verts.len() < fp.len()) as usize;
+            assert_eq!(cached, footprint_cost(&map, &fp, x, y, th), "at ({x}, {y}, {th})");
+            if i % 5_000 == 0 {
+                cache.clear();
+            }
+        }
+        assert!(hits > 2_000 && off_map > 50, "{hits} lookups without a walk, {off_map} poses off the map");
     }
 
     #[test]

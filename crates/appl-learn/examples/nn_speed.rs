@@ -1,44 +1,75 @@
-use candle_core::{D, DType, Device, Tensor};
-use candle_nn::{AdamW, Module, Optimizer, ParamsAdamW, VarBuilder, VarMap, linear};
+//! Where a discrete APPLE update's time goes (forward, backward, Adam), one thread.
+//! `RAYON_NUM_THREADS=1 cargo run --release -p appl-learn --example nn_speed`
+use appl_learn::dataset::Batch;
+use appl_learn::discrete::DiscreteApple;
+use appl_learn::feedback::{FeedbackScale, Levels};
+use appl_learn::head::Head;
+use appl_learn::observation::OBS_DIM;
+use rand::{Rng, SeedableRng};
 use std::time::Instant;
 
-fn main() -> candle_core::Result<()> {
-    let dev = Device::Cpu;
-    let vm = VarMap::new();
-    let vb = VarBuilder::from_varmap(&vm, DType::F32, &dev);
-    let l1 = linear(721, 128, vb.pp("l1"))?;
-    let l2 = linear(128, 128, vb.pp("l2"))?;
-    let l3 = linear(128, 7, vb.pp("l3"))?;
-    let mut opt = AdamW::new(vm.all_vars(), ParamsAdamW { lr: 1e-3, weight_decay: 0.0, ..Default::default() })?;
-    let b = 256;
-    let x: Vec<f32> = (0..b * 721).map(|i| ((i * 7919) % 1000) as f32 / 1000.0).collect();
-    let x = Tensor::from_vec(x, (b, 721), &dev)?;
-    let y: Vec<u32> = (0..b as u32).map(|i| i % 7).collect();
-    let y = Tensor::from_vec(y, b, &dev)?;
-    let step = |opt: &mut AdamW| -> candle_core::Result<()> {
-        let h = l1.forward(&x)?.relu()?;
-        let h = l2.forward(&h)?.relu()?;
-        let logits = l3.forward(&h)?;
-        let loss = candle_nn::loss::cross_entropy(&logits, &y)?;
-        opt.backward_step(&loss)
+fn main() {
+    adam_alone();
+    let b = std::env::args().nth(1).map_or(128, |s| s.parse().unwrap());
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(0);
+    let head = Head::new(Levels::Discrete(3), FeedbackScale::default()).unwrap();
+    let mut f = DiscreteApple::new(7, head, &[128, 128], 1e-3, &mut rng).unwrap();
+    let batch = Batch {
+        size: b,
+        x: (0..b * OBS_DIM).map(|_| rng.random_range(-0.5..0.5)).collect(),
+        set: (0..b).map(|_| rng.random_range(0..7)).collect(),
+        theta: vec![],
+        value: vec![0.0; b],
+        level: (0..b).map(|_| rng.random_range(0..3)).collect(),
     };
     for _ in 0..20 {
-        step(&mut opt)?;
+        f.update(&batch).unwrap();
     }
-    let n = 300;
+    let n = 500;
     let t = Instant::now();
     for _ in 0..n {
-        step(&mut opt)?;
+        f.update(&batch).unwrap();
     }
-    let dt = t.elapsed().as_secs_f64();
-    println!("train b256: {:.1} steps/s", n as f64 / dt);
-    let x1 = x.narrow(0, 0, 1)?;
+    let full = t.elapsed().as_secs_f64() / n as f64;
     let t = Instant::now();
-    for _ in 0..2000 {
-        let h = l1.forward(&x1)?.relu()?;
-        let h = l2.forward(&h)?.relu()?;
-        let _ = l3.forward(&h)?.max(D::Minus1)?;
+    for _ in 0..n {
+        f.loss(&batch).unwrap();
     }
-    println!("infer b1: {:.1} us", t.elapsed().as_secs_f64() / 2000.0 * 1e6);
-    Ok(())
+    let fwd = t.elapsed().as_secs_f64() / n as f64;
+    let t = Instant::now();
+    for _ in 0..n {
+        let l = f.loss(&batch).unwrap();
+        let _ = l.backward().unwrap();
+    }
+    let fb = t.elapsed().as_secs_f64() / n as f64;
+    println!(
+        "batch {b}: update {:.0} µs ({:.0}/s) = forward+loss {:.0} µs, backward {:.0} µs, Adam {:.0} µs",
+        full * 1e6,
+        1.0 / full,
+        fwd * 1e6,
+        (fb - fwd) * 1e6,
+        (full - fb) * 1e6
+    );
+}
+
+fn adam_alone() {
+    use candle_core::{Device, Tensor, Var};
+    use candle_nn::Optimizer;
+    let w = Var::from_tensor(&Tensor::randn(0f32, 1.0, (128, 721), &Device::Cpu).unwrap()).unwrap();
+    let loss = w.as_tensor().sqr().unwrap().sum_all().unwrap();
+    let grads = loss.backward().unwrap();
+    let p = candle_nn::ParamsAdamW { weight_decay: 0.0, ..Default::default() };
+    let mut ours = appl_learn::optim::Adam::new(vec![w.clone()], p.clone()).unwrap();
+    let mut theirs = candle_nn::AdamW::new(vec![w.clone()], p).unwrap();
+    let t = Instant::now();
+    for _ in 0..200 {
+        ours.step(&grads).unwrap();
+    }
+    let a = t.elapsed().as_secs_f64() / 200.0;
+    let t = Instant::now();
+    for _ in 0..200 {
+        theirs.step(&grads).unwrap();
+    }
+    let b = t.elapsed().as_secs_f64() / 200.0;
+    println!("Adam step on 128×721: fused {:.0} µs, candle AdamW {:.0} µs", a * 1e6, b * 1e6);
 }

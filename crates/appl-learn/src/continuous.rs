@@ -13,9 +13,10 @@ use crate::discrete::adam;
 use crate::head::Head;
 use crate::nets::{Mlp, Vars, matrix};
 use crate::observation::OBS_DIM;
+use crate::optim::Adam;
 use appl_nav::params::DIM;
 use candle_core::{D, Device, Result, Tensor, Var};
-use candle_nn::{AdamW, Optimizer};
+use candle_nn::Optimizer;
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -38,9 +39,9 @@ pub struct ContinuousApple {
     critic: Mlp,
     actor: Mlp,
     log_alpha: Var,
-    critic_opt: AdamW,
-    actor_opt: AdamW,
-    alpha_opt: AdamW,
+    critic_opt: Adam,
+    actor_opt: Adam,
+    alpha_opt: Adam,
     pub target_entropy: f64,
 }
 

@@ -54,18 +54,21 @@ pub struct Batch {
 }
 
 impl Dataset {
+    /// Room for `capacity` samples is reserved up front (only pages written become resident),
+    /// so filling it never reallocates: no transient copy doubles the peak memory.
     pub fn new(beams: usize, capacity: usize) -> Dataset {
+        let capacity = capacity.max(1);
         Dataset {
             beams,
-            capacity: capacity.max(1),
+            capacity,
             len: 0,
             next: 0,
-            ranges_mm: Vec::new(),
-            goal: Vec::new(),
-            set: Vec::new(),
-            theta: Vec::new(),
-            value: Vec::new(),
-            level: Vec::new(),
+            ranges_mm: Vec::with_capacity(capacity * beams),
+            goal: Vec::with_capacity(capacity),
+            set: Vec::with_capacity(capacity),
+            theta: Vec::with_capacity(capacity * DIM),
+            value: Vec::with_capacity(capacity),
+            level: Vec::with_capacity(capacity),
         }
     }
 
@@ -77,11 +80,11 @@ impl Dataset {
         self.len == 0
     }
 
-    /// Heap bytes held by the stored samples.
+    /// Bytes held by the stored samples.
     pub fn bytes(&self) -> usize {
-        self.ranges_mm.capacity() * 2
-            + (self.goal.capacity() + self.theta.capacity() + self.value.capacity()) * 4
-            + (self.set.capacity() + self.level.capacity()) * 2
+        self.ranges_mm.len() * 2
+            + (self.goal.len() + self.theta.len() + self.value.len()) * 4
+            + (self.set.len() + self.level.len()) * 2
     }
 
     pub fn push(&mut self, s: &Sample) {

@@ -6,8 +6,9 @@ use crate::dataset::Batch;
 use crate::head::Head;
 use crate::nets::{Mlp, Vars, matrix};
 use crate::observation::OBS_DIM;
+use crate::optim::Adam;
 use candle_core::{Device, Result, Tensor};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use candle_nn::{Optimizer, ParamsAdamW};
 use rand::Rng;
 
 /// F_φ for a K-set library, with its optimiser.
@@ -16,7 +17,7 @@ pub struct DiscreteApple {
     pub head: Head,
     pub vars: Vars,
     net: Mlp,
-    opt: AdamW,
+    opt: Adam,
 }
 
 /// A frozen copy of F_φ that collectors read while the learner trains.
@@ -27,8 +28,8 @@ pub struct DiscretePolicy {
     net: Mlp,
 }
 
-pub(crate) fn adam(vars: Vec<candle_core::Var>, lr: f64) -> Result<AdamW> {
-    AdamW::new(vars, ParamsAdamW { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 })
+pub(crate) fn adam(vars: Vec<candle_core::Var>, lr: f64) -> Result<Adam> {
+    Adam::new(vars, ParamsAdamW { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 })
 }
 
 impl DiscreteApple {
@@ -42,14 +43,20 @@ impl DiscreteApple {
         Ok(DiscreteApple { sets, head, vars, net, opt })
     }
 
-    /// One gradient step on the loss of the *chosen* set's prediction only.
-    pub fn update(&mut self, batch: &Batch) -> Result<f32> {
+    /// The supervised loss of the *chosen* set's predictions on a batch (the other heads get
+    /// no gradient: their feedback was not observed).
+    pub fn loss(&self, batch: &Batch) -> Result<Tensor> {
         let (b, w) = (batch.size, self.head.width());
         let x = matrix(batch.x.clone(), b, OBS_DIM)?;
         let out = self.net.forward(&x)?.reshape((b, self.sets, w))?;
         let set = Tensor::from_slice(&batch.set, (b, 1, 1), &Device::Cpu)?.broadcast_as((b, 1, w))?.contiguous()?;
         let chosen = out.gather(&set, 1)?.reshape((b, w))?;
-        let loss = self.head.loss(&chosen, batch)?;
+        self.head.loss(&chosen, batch)
+    }
+
+    /// One gradient step on [`Self::loss`].
+    pub fn update(&mut self, batch: &Batch) -> Result<f32> {
+        let loss = self.loss(batch)?;
         self.opt.backward_step(&loss)?;
         loss.to_scalar::<f32>()
     }

@@ -10,6 +10,7 @@ pub mod feedback;
 pub mod head;
 pub mod nets;
 pub mod observation;
+pub mod optim;
 pub mod policy;
 pub mod train;
 

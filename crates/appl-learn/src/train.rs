@@ -335,7 +335,8 @@ pub fn train(
     let resume_episode = progress.episodes;
     let mut collectors =
         (0..threads).map(|i| Collector::new(spec, i, resume_episode)).collect::<Result<Vec<_>, _>>()?;
-    let mut dataset = Dataset::new(BEAMS, h.dataset_capacity);
+    let mut dataset =
+        Dataset::new(BEAMS, h.dataset_capacity.min((spec.budget - progress.feedback.min(spec.budget)) as usize));
     let mut learn_rng: Xoshiro256PlusPlus = stream(spec.seed, &[label("learner"), progress.rounds]);
     let mut policy = learner.policy()?;
     let (mut pending_updates, mut updates_done, mut fed_since_warm) = (0u64, 0u64, 0u64);

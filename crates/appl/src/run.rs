@@ -62,7 +62,6 @@ pub fn load_nav_config(path: &std::path::Path) -> Result<NavConfig> {
 /// One run's line.
 #[derive(serde::Serialize)]
 pub struct RunLine {
-    pub world: String,
     pub method: String,
     pub run: u64,
     #[serde(flatten)]
@@ -158,7 +157,6 @@ pub fn run_fixed(
     }
     let mb = &nav.move_base;
     let line = RunLine {
-        world: world.name.clone(),
         method: chooser.name().to_string(),
         run: 0,
         record: out.record,
@@ -265,7 +263,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
                             let outcome = l.record.outcome();
                             println!(
                                 "{:<10} run {:>2}  {:<9} {:>6.2} s  {:>5.2} m  score {:.4}",
-                                l.world, l.run, outcome, l.record.time_s, l.record.path_length_m, l.record.nav_metric
+                                l.record.world,
+                                l.run,
+                                outcome,
+                                l.record.time_s,
+                                l.record.path_length_m,
+                                l.record.nav_metric
                             );
                         }
                         trace = trace.take().or(t);
@@ -300,7 +303,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if let Some(path) = &args.barn_out {
         let mut text = String::new();
         for l in &lines {
-            let world = l.world.strip_prefix("barn:").unwrap_or(&l.world);
+            let world = l.record.world.strip_prefix("barn:").unwrap_or(&l.record.world);
             text += &format!(
                 "{} {} {} {} {:.4} {:.4}\n",
                 world,

@@ -63,8 +63,8 @@ pub fn box_from_theta(theta: &ParamSet) -> [f32; DIM] {
 
 /// A learner being trained.
 pub enum Learner {
-    Discrete(DiscreteApple),
-    Continuous(ContinuousApple),
+    Discrete(Box<DiscreteApple>),
+    Continuous(Box<ContinuousApple>),
 }
 
 /// What one update reports.
@@ -87,8 +87,10 @@ impl Learner {
         rng: &mut impl Rng,
     ) -> Result<Learner> {
         Ok(match method {
-            Method::Discrete => Learner::Discrete(DiscreteApple::new(sets, head, hidden, rates.critic_lr, rng)?),
-            Method::Continuous => Learner::Continuous(ContinuousApple::new(head, hidden, rates, rng)?),
+            Method::Discrete => {
+                Learner::Discrete(Box::new(DiscreteApple::new(sets, head, hidden, rates.critic_lr, rng)?))
+            }
+            Method::Continuous => Learner::Continuous(Box::new(ContinuousApple::new(head, hidden, rates, rng)?)),
         })
     }
 

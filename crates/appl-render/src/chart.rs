@@ -71,7 +71,21 @@ fn draw_chart<DB: DrawingBackend>(chart: &Chart, root: &DrawingArea<DB, Shift>) 
             .y_label_area_size(60)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(draw_err)?;
+        let label = |v: &f64| {
+            let a = v.abs();
+            if a >= 1e4 {
+                format!("{:.0}k", v / 1e3)
+            } else if a >= 10.0 || a == 0.0 {
+                format!("{v:.0}")
+            } else {
+                format!("{v:.2}")
+            }
+        };
         c.configure_mesh()
+            .x_labels(6)
+            .y_labels(6)
+            .x_label_formatter(&label)
+            .y_label_formatter(&|v| format!("{v:.3}"))
             .x_desc(&chart.x_label)
             .y_desc(&panel.y_label)
             .label_style(("sans-serif", 14))

@@ -136,7 +136,7 @@ fn plot_curve(dir: &Path, title: &str, rows: &[String], method: Method) -> Resul
     let col = |i: usize| -> Vec<(f64, f64)> { cols.iter().map(|c| (c[0], c[i])).collect() };
     // Smooth the noisy per-round means over a window of rounds.
     let smooth = |pts: Vec<(f64, f64)>| -> Vec<(f64, f64)> {
-        let w = (pts.len() / 40).max(1);
+        let w = (pts.len() / 15).max(1);
         (0..pts.len())
             .map(|i| {
                 let lo = i.saturating_sub(w);
@@ -243,9 +243,17 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         };
         (learner, card, Progress::default())
     };
+    let curve_file = out.join("curve.csv");
+    let title = format!("{} on {} (seed {})", card.name, card.worlds, card.seed);
     if progress.feedback >= args.feedback {
+        let rows: Vec<String> = std::fs::read_to_string(&curve_file)
+            .map(|t| t.lines().skip(1).map(String::from).collect())
+            .unwrap_or_default();
+        if !rows.is_empty() {
+            plot_curve(&out, &title, &rows, method)?;
+        }
         println!(
-            "{} already has {} feedback signals (≥ --feedback {}); nothing to do",
+            "{} already has {} feedback signals (≥ --feedback {}); learning curve redrawn, nothing to train",
             out.display(),
             progress.feedback,
             args.feedback
@@ -265,7 +273,6 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         seed: card.seed,
         threads,
     };
-    let curve_file = out.join("curve.csv");
     let mut rows: Vec<String> = if args.resume {
         std::fs::read_to_string(&curve_file).map(|t| t.lines().skip(1).map(String::from).collect()).unwrap_or_default()
     } else {
@@ -290,7 +297,6 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     let wall_before = card.wall_s;
     let mut last_saved = progress.feedback;
     let mut save_error = None;
-    let title = format!("{} on {} (seed {})", card.name, args.world, card.seed);
     let mut observer = |s: &RoundStats, learner: &Learner| -> ControlFlow<()> {
         let wall = wall_before + start.elapsed().as_secs_f64();
         rows.push(curve_row(s, wall));

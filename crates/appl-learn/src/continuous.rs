@@ -102,7 +102,8 @@ impl ContinuousApple {
         let mut vars = Vars::default();
         let critic_sizes: Vec<usize> =
             std::iter::once(OBS_DIM + DIM).chain(hidden.iter().copied()).chain([head.width()]).collect();
-        let critic = Mlp::new("critic", &critic_sizes, rng, &mut vars)?;
+        // The actor's gradient flows through the critic's θ̃ input.
+        let critic = Mlp::new("critic", &critic_sizes, rng, &mut vars)?.with_input_grad();
         let actor_sizes: Vec<usize> = std::iter::once(OBS_DIM).chain(hidden.iter().copied()).chain([2 * DIM]).collect();
         let actor = Mlp::new("actor", &actor_sizes, rng, &mut vars)?;
         let log_alpha = Var::from_tensor(&Tensor::new(&[rates.initial_alpha.ln() as f32], &Device::Cpu)?)?;

@@ -1,7 +1,8 @@
 //! Multi-layer perceptrons on candle, with seeded initialisation (candle's own initialisers
 //! draw from an unseeded generator, and every run must be a function of its seed).
 
-use candle_core::{DType, Device, Result, Tensor, Var};
+use candle_core::backend::BackendStorage;
+use candle_core::{CpuStorage, CustomOp2, DType, Device, Layout, Result, Shape, Tensor, Var};
 use rand::Rng;
 use std::collections::HashMap;
 
@@ -60,10 +61,37 @@ impl Vars {
     }
 }
 
+/// x · Wᵀ for a first layer whose input needs no gradient (observations). candle's matmul
+/// always computes the gradient of both operands; for the first layer that is a (batch × 721)
+/// product nobody reads, about a third of the backward pass. Same forward kernel as `matmul`.
+struct InputLinear;
+
+impl CustomOp2 for InputLinear {
+    fn name(&self) -> &'static str {
+        "input-linear"
+    }
+
+    fn cpu_fwd(&self, x: &CpuStorage, xl: &Layout, w: &CpuStorage, wl: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (b, k) = xl.shape().dims2()?;
+        let (n, kw) = wl.shape().dims2()?;
+        if k != kw {
+            candle_core::bail!("input-linear: input width {k}, weight width {kw}");
+        }
+        let out = x.matmul(w, (1, b, n, k), xl, &wl.transpose(0, 1)?)?;
+        Ok((out, Shape::from((b, n))))
+    }
+
+    fn bwd(&self, x: &Tensor, _w: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        Ok((None, Some(grad.t()?.matmul(x)?)))
+    }
+}
+
 /// Fully connected layers with ReLU between them (none after the last).
 #[derive(Clone)]
 pub struct Mlp {
     layers: Vec<(Tensor, Tensor)>,
+    /// Whether gradients flow back into the input (the critic's θ̃ input needs them).
+    input_grad: bool,
 }
 
 impl Mlp {
@@ -81,7 +109,13 @@ impl Mlp {
             vars.named.push((format!("{prefix}.{i}.weight"), weight));
             vars.named.push((format!("{prefix}.{i}.bias"), bias));
         }
-        Ok(Mlp { layers })
+        Ok(Mlp { layers, input_grad: false })
+    }
+
+    /// Lets gradients flow into the input (for a critic whose input holds the actor's action).
+    pub fn with_input_grad(mut self) -> Mlp {
+        self.input_grad = true;
+        self
     }
 
     /// The same network reading the tensors of `vars` (e.g. a deep copy) under `prefix`.
@@ -92,13 +126,18 @@ impl Mlp {
         let layers = (0..self.layers.len())
             .map(|i| (get(format!("{prefix}.{i}.weight")), get(format!("{prefix}.{i}.bias"))))
             .collect();
-        Mlp { layers }
+        Mlp { layers, input_grad: self.input_grad }
     }
 
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mut h = x.clone();
         for (i, (w, b)) in self.layers.iter().enumerate() {
-            h = h.matmul(&w.t()?)?.broadcast_add(b)?;
+            let xw = if i == 0 && !self.input_grad {
+                h.contiguous()?.apply_op2(w, InputLinear)?
+            } else {
+                h.matmul(&w.t()?)?
+            };
+            h = xw.broadcast_add(b)?;
             if i + 1 < self.layers.len() {
                 h = h.relu()?;
             }
@@ -110,4 +149,31 @@ impl Mlp {
 /// A (rows × cols) f32 tensor from a flat vector.
 pub fn matrix(data: Vec<f32>, rows: usize, cols: usize) -> Result<Tensor> {
     Tensor::from_vec(data, (rows, cols), &Device::Cpu)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn the_input_layer_without_input_gradient_equals_matmul_forward_and_backward() {
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
+        let mut vars = Vars::default();
+        let fast = Mlp::new("n", &[37, 16, 5], &mut rng, &mut vars).unwrap();
+        let reference = fast.clone().with_input_grad();
+        let x = Tensor::randn(0f32, 1.0, (9, 37), &Device::Cpu).unwrap();
+        let (yf, yr) = (fast.forward(&x).unwrap(), reference.forward(&x).unwrap());
+        assert_eq!(yf.to_vec2::<f32>().unwrap(), yr.to_vec2::<f32>().unwrap());
+        let (gf, gr) = (
+            yf.sqr().unwrap().sum_all().unwrap().backward().unwrap(),
+            yr.sqr().unwrap().sum_all().unwrap().backward().unwrap(),
+        );
+        for (name, v) in &vars.named {
+            let (a, b) = (gf.get(v).unwrap(), gr.get(v).unwrap());
+            let diff = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(diff < 1e-5, "{name}: {diff}");
+        }
+        assert!(gf.get(&x).is_none() && gr.get(&x).is_some(), "only the reference computes dL/dx");
+    }
 }

@@ -12,6 +12,7 @@ pub mod nets;
 pub mod observation;
 pub mod optim;
 pub mod policy;
+pub mod record;
 pub mod train;
 
 pub use policy::{Explore, Learner, Method, Policy};

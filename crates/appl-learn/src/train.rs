@@ -406,3 +406,32 @@ pub fn train(
     }
     Ok(progress)
 }
+
+/// Offline training on a fixed dataset (e.g. a recorded teaching session): `updates` minibatch
+/// steps drawn from a stream of `seed`. Returns the mean statistics of the last tenth.
+pub fn fit(
+    hyper: &Hyper,
+    learner: &mut Learner,
+    dataset: &Dataset,
+    updates: u64,
+    seed: u64,
+) -> Result<UpdateStats, TrainError> {
+    hyper.validate().map_err(TrainError::Config)?;
+    if dataset.is_empty() {
+        return Err(TrainError::Config("no samples to learn from".into()));
+    }
+    let mut rng: Xoshiro256PlusPlus = stream(seed, &[label("offline")]);
+    let tail = (updates / 10).max(1);
+    let mut sum = UpdateStats::default();
+    for i in 0..updates {
+        let batch = dataset.batch(hyper.batch_size, &hyper.normalization, &mut rng);
+        let s = learner.update(&batch, &mut rng)?;
+        if i + tail >= updates {
+            sum.loss += s.loss / tail as f32;
+            sum.actor_loss += s.actor_loss / tail as f32;
+            sum.alpha += s.alpha / tail as f32;
+            sum.entropy += s.entropy / tail as f32;
+        }
+    }
+    Ok(sum)
+}

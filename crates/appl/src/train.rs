@@ -61,6 +61,13 @@ pub struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Train offline from a recorded sample log (JSON lines, the teaching session's format)
+    /// instead of driving: no simulator, no oracle.
+    #[arg(long, conflicts_with = "resume")]
+    pub from_samples: Option<PathBuf>,
+    /// Network updates for --from-samples (default: updates_per_sample × samples, at least 1000).
+    #[arg(long, requires = "from_samples")]
+    pub updates: Option<u64>,
 }
 
 /// Reads a library file.
@@ -188,6 +195,9 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     if args.feedback == 0 {
         bail!("--feedback must be at least 1");
     }
+    if let Some(log) = &args.from_samples {
+        return train_offline(args, method, levels, log, &out, &card_file);
+    }
     let worlds = args.world.parse::<WorldSpec>()?.load()?;
     let nav = match &args.nav_config {
         Some(p) => crate::run::load_nav_config(p)?,
@@ -223,24 +233,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             }
         }
         let learner = hyper.learner(library.len(), args.seed)?;
-        let card = ModelCard {
-            format: String::new(),
-            name: model_name(method, levels),
-            method,
-            library,
-            param_ranges: current_ranges(),
-            hyper,
-            seed: args.seed,
-            threads,
-            budget: args.feedback,
-            worlds: args.world.clone(),
-            progress: Progress::default(),
-            wall_s: 0.0,
-            code_version: env!("CARGO_PKG_VERSION").to_string(),
-            weights: String::new(),
-            weights_bytes: 0,
-            weights_fnv1a: String::new(),
-        };
+        let card = new_card(args, method, levels, hyper, library, threads, args.world.clone());
         (learner, card, Progress::default())
     };
     let curve_file = out.join("curve.csv");
@@ -342,6 +335,96 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         progress.updates,
         wall,
         (progress.feedback as f64) / wall.max(1e-9),
+        card_file.display()
+    );
+    Ok(())
+}
+
+fn new_card(
+    args: &TrainArgs,
+    method: Method,
+    levels: Levels,
+    hyper: Hyper,
+    library: Vec<ParamSet>,
+    threads: usize,
+    worlds: String,
+) -> ModelCard {
+    ModelCard {
+        format: String::new(),
+        name: model_name(method, levels),
+        method,
+        library,
+        param_ranges: current_ranges(),
+        hyper,
+        seed: args.seed,
+        threads,
+        budget: args.feedback,
+        worlds,
+        progress: Progress::default(),
+        wall_s: 0.0,
+        code_version: env!("CARGO_PKG_VERSION").to_string(),
+        weights: String::new(),
+        weights_bytes: 0,
+        weights_fnv1a: String::new(),
+    }
+}
+
+/// `--from-samples`: fit the model to a recorded log.
+fn train_offline(
+    args: &TrainArgs,
+    method: Method,
+    levels: Levels,
+    log: &Path,
+    out: &Path,
+    card_file: &Path,
+) -> Result<()> {
+    if card_file.exists() {
+        bail!("{} already holds a model; choose another --out", out.display());
+    }
+    let library = match &args.library {
+        Some(p) => load_library(p)?,
+        None => ParamSet::library_all(),
+    };
+    let mut hyper = Hyper::paper(method, levels);
+    if let Some(p) = &args.hyper {
+        hyper = load_hyper(hyper, p)?;
+        if hyper.method != method || hyper.levels != levels {
+            bail!("--hyper {}: method and levels come from --method and --levels", p.display());
+        }
+    }
+    let text = std::fs::read_to_string(log).with_context(|| format!("cannot read {}", log.display()))?;
+    let sets = (method == Method::Discrete).then_some(library.len());
+    let lines = text.lines().count();
+    let mut dataset = appl_learn::dataset::Dataset::new(appl_learn::observation::BEAMS, lines.max(1));
+    let (scale, count) = (hyper.scale, levels.count());
+    let summary = appl_learn::record::read_samples(
+        &text,
+        sets,
+        |e| count.map_or(0, |l| scale.level_of(e, l) as u16),
+        &mut dataset,
+    )
+    .with_context(|| format!("sample log {}", log.display()))?;
+    if summary.samples == 0 {
+        bail!("sample log {}: no samples with feedback", log.display());
+    }
+    let updates = args.updates.unwrap_or(((hyper.updates_per_sample * summary.samples as f64) as u64).max(1000));
+    let mut learner = hyper.learner(library.len(), args.seed)?;
+    let start = Instant::now();
+    let stats = appl_learn::train::fit(&hyper, &mut learner, &dataset, updates, args.seed)?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut card = new_card(args, method, levels, hyper, library, 1, format!("samples:{}", log.display()));
+    card.progress = Progress { feedback: summary.samples as u64, updates, ..Progress::default() };
+    card.budget = summary.samples as u64;
+    card.wall_s = start.elapsed().as_secs_f64();
+    checkpoint::save(card_file, &card, &learner)?;
+    println!(
+        "{}: {} samples ({} silent, {} other lines skipped), {} updates, final loss {:.4}; model in {}",
+        card.name,
+        summary.samples,
+        summary.silent,
+        summary.other_lines,
+        updates,
+        stats.loss,
         card_file.display()
     );
     Ok(())

@@ -348,3 +348,63 @@ fn train_rejects_bad_flags_and_files_naming_them() {
     assert!(!o.status.success() && stderr(&o).contains("max_vel_x") && stderr(&o).contains("fast"), "{}", stderr(&o));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A sample-log line as the teaching UI writes it.
+fn sample_line(episode: u64, time: f64, ranges_mm: u16, set: u16, feedback: Option<f32>) -> String {
+    serde_json::json!({
+        "kind": "sample", "episode": episode, "time": time, "world": "barn:0",
+        "obs": {"ranges_mm": vec![ranges_mm; 720], "goal_direction": 0.1},
+        "action": {"set": set}, "feedback": feedback,
+    })
+    .to_string()
+}
+
+#[test]
+fn train_from_samples_fits_a_recorded_log_and_names_bad_lines() {
+    let dir = temp_dir("from-samples");
+    let log = dir.join("session.jsonl");
+    // Near obstacles (1 m) set 1 earns good feedback and set 0 bad; in the open (5 m) the reverse.
+    let mut lines = vec![r#"{"kind":"feedback","episode":0,"time":1.0,"value":"bad"}"#.to_string()];
+    for i in 0..200u64 {
+        let near = i % 2 == 0;
+        let set = (i / 2 % 2) as u16;
+        let good = (near && set == 1) || (!near && set == 0);
+        lines.push(sample_line(i, i as f64, if near { 1000 } else { 5000 }, set, Some(if good { 1.8 } else { 0.1 })));
+    }
+    lines.push(sample_line(999, 0.0, 3000, 2, None));
+    std::fs::write(&log, lines.join("\n")).unwrap();
+    let out = dir.join("m");
+    let o = appl(&[
+        "train",
+        "--from-samples",
+        log.to_str().unwrap(),
+        "--levels",
+        "2",
+        "--updates",
+        "300",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("200 samples (1 silent, 1 other lines skipped)"), "{}", stdout(&o));
+    let card: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("model.json")).unwrap()).unwrap();
+    assert_eq!(card["progress"]["feedback"], 200);
+    assert_eq!(card["progress"]["updates"], 300);
+    let o = appl(&["run", "--world", "barn:0", "--policy", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    for (bad, needle) in [
+        (sample_line(0, 0.0, 1000, 9, Some(1.0)), "action.set is 9"),
+        (sample_line(0, 0.0, 1000, 1, Some(1.0)).replace("\"feedback\":1.0", "\"feedback\":\"x\""), "line 2"),
+        ("{not json".to_string(), "line 2: not JSON"),
+    ] {
+        std::fs::write(&log, format!("{}\n{bad}\n", sample_line(0, 0.0, 1000, 0, Some(1.0)))).unwrap();
+        let o = appl(&["train", "--from-samples", log.to_str().unwrap(), "--out", dir.join("bad").to_str().unwrap()]);
+        assert!(
+            !o.status.success() && stderr(&o).contains(needle) && stderr(&o).contains("session.jsonl"),
+            "{needle}: {}",
+            stderr(&o)
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

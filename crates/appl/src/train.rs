@@ -221,17 +221,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         if card_file.exists() {
             bail!("{} already holds a model: pass --resume to continue it, or choose another --out", out.display());
         }
-        let library = match &args.library {
-            Some(p) => load_library(p)?,
-            None => ParamSet::library_all(),
-        };
-        let mut hyper = Hyper::paper(method, levels);
-        if let Some(p) = &args.hyper {
-            hyper = load_hyper(hyper, p)?;
-            if hyper.method != method || hyper.levels != levels {
-                bail!("--hyper {}: method and levels come from --method and --levels", p.display());
-            }
-        }
+        let (library, hyper) = library_and_hyper(args, method, levels)?;
         let learner = hyper.learner(library.len(), args.seed)?;
         let card = new_card(args, method, levels, hyper, library, threads, args.world.clone());
         (learner, card, Progress::default())
@@ -340,6 +330,22 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     Ok(())
 }
 
+/// The library (`--library` or θ1…θ7) and hyperparameters (paper defaults, `--hyper` overrides).
+fn library_and_hyper(args: &TrainArgs, method: Method, levels: Levels) -> Result<(Vec<ParamSet>, Hyper)> {
+    let library = match &args.library {
+        Some(p) => load_library(p)?,
+        None => ParamSet::library_all(),
+    };
+    let mut hyper = Hyper::paper(method, levels);
+    if let Some(p) = &args.hyper {
+        hyper = load_hyper(hyper, p)?;
+        if hyper.method != method || hyper.levels != levels {
+            bail!("--hyper {}: method and levels come from --method and --levels", p.display());
+        }
+    }
+    Ok((library, hyper))
+}
+
 fn new_card(
     args: &TrainArgs,
     method: Method,
@@ -381,17 +387,7 @@ fn train_offline(
     if card_file.exists() {
         bail!("{} already holds a model; choose another --out", out.display());
     }
-    let library = match &args.library {
-        Some(p) => load_library(p)?,
-        None => ParamSet::library_all(),
-    };
-    let mut hyper = Hyper::paper(method, levels);
-    if let Some(p) = &args.hyper {
-        hyper = load_hyper(hyper, p)?;
-        if hyper.method != method || hyper.levels != levels {
-            bail!("--hyper {}: method and levels come from --method and --levels", p.display());
-        }
-    }
+    let (library, hyper) = library_and_hyper(args, method, levels)?;
     let text = std::fs::read_to_string(log).with_context(|| format!("cannot read {}", log.display()))?;
     let sets = (method == Method::Discrete).then_some(library.len());
     let lines = text.lines().count();

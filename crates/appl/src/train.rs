@@ -368,7 +368,7 @@ fn new_card(
         worlds,
         progress: Progress::default(),
         wall_s: 0.0,
-        code_version: env!("CARGO_PKG_VERSION").to_string(),
+        code_version: format!("{} ({})", env!("CARGO_PKG_VERSION"), env!("APPL_GIT_REV")),
         weights: String::new(),
         weights_bytes: 0,
         weights_fnv1a: String::new(),

@@ -59,6 +59,14 @@ impl Normalization {
         out[ranges_mm.len()] = goal_direction / std::f32::consts::PI;
     }
 
+    /// What a policy sees of a planner observation: the compact form (for the dataset) and the
+    /// network inputs written into `x` ([`OBS_DIM`] values).
+    pub fn observe(&self, obs: &appl_nav::navigator::NavObservation, x: &mut [f32]) -> CompactObservation {
+        let c = self.compact(obs.ranges, obs.local_goal_direction);
+        self.features_into(&c.ranges_mm, c.goal_direction, x);
+        c
+    }
+
     /// The network inputs for a compact observation.
     pub fn features(&self, obs: &CompactObservation) -> Vec<f32> {
         let mut out = vec![0.0; obs.ranges_mm.len() + 1];

@@ -260,8 +260,7 @@ impl Collector {
             }
             let drive = self.drive.as_mut().expect("started above");
             let obs = drive.observation(&self.nav);
-            let compact = h.normalization.compact(obs.ranges, obs.local_goal_direction);
-            h.normalization.features_into(&compact.ranges_mm, compact.goal_direction, &mut x);
+            let compact = h.normalization.observe(&obs, &mut x);
             let action = policy.act(&x, explore, &mut self.rng)?;
             let (theta, stored) = policy.apply(action, &spec.library);
             appl_nav::navigator::Planner::set_params(&mut self.nav, &theta)

@@ -140,8 +140,7 @@ pub fn run_fixed(
             // Deployment draws no random numbers; the generator only satisfies the signature.
             let mut rng = appl_world::seed::stream(seed, &[label("policy")]);
             run_episode(world, &mut sim, &mut nav, seed, &l.name, trace, &mut |obs| {
-                let c = l.normalization.compact(obs.ranges, obs.local_goal_direction);
-                l.normalization.features_into(&c.ranges_mm, c.goal_direction, &mut x);
+                l.normalization.observe(obs, &mut x);
                 match l.policy.act(&x, appl_learn::Explore::None, &mut rng) {
                     Ok(action) => Some(l.policy.apply(action, &l.library).0),
                     Err(e) => {

@@ -18,12 +18,13 @@ net = torch.nn.Sequential(
     torch.nn.Linear(128, sets * levels),
 )
 opt = torch.optim.Adam(net.parameters(), lr=1e-3)
-x = torch.rand(batch, 721) - 0.5
-chosen = torch.randint(0, sets, (batch,))
-target = torch.randint(0, levels, (batch,))
+# Fresh batches, as in training (one repeated batch is memorised and its gradients go subnormal).
+batches = [(torch.rand(batch, 721) - 0.5, torch.randint(0, sets, (batch,)), torch.randint(0, levels, (batch,)))
+           for _ in range(32)]
 
 
-def step():
+def step(i):
+    x, chosen, target = batches[i % len(batches)]
     out = net(x).view(batch, sets, levels)
     logits = out[torch.arange(batch), chosen]
     loss = torch.nn.functional.cross_entropy(logits, target)
@@ -32,10 +33,10 @@ def step():
     opt.step()
 
 
-for _ in range(10):
-    step()
+for i in range(10):
+    step(i)
 n, t0 = 0, time.perf_counter()
 while time.perf_counter() - t0 < seconds:
-    step()
+    step(n)
     n += 1
 print(f"pytorch {torch.__version__} discrete update, batch {batch}: {n / (time.perf_counter() - t0):.1f} steps/s")

@@ -67,21 +67,25 @@ fn update_rate(method: appl_learn::Method, seconds: f64) -> Result<(f64, usize)>
     let mut learner = hyper.learner(7, 0)?;
     let mut rng = appl_world::seed::stream(0, &[1]);
     let b = hyper.batch_size;
-    let batch = Batch {
-        size: b,
-        x: (0..b * OBS_DIM).map(|_| rng.random_range(-0.5..0.5)).collect(),
-        set: (0..b).map(|_| rng.random_range(0..7)).collect(),
-        theta: (0..b * 8).map(|_| rng.random_range(-1.0..1.0)).collect(),
-        value: (0..b).map(|_| rng.random_range(0.0..2.0)).collect(),
-        level: (0..b).map(|_| rng.random_range(0..3)).collect(),
-    };
-    for _ in 0..10 {
-        learner.update(&batch, &mut rng)?;
+    // Fresh batches, as in training: one batch repeated is memorised, its gradients shrink into
+    // subnormal floats and the timing no longer reflects real updates.
+    let batches: Vec<Batch> = (0..32)
+        .map(|_| Batch {
+            size: b,
+            x: (0..b * OBS_DIM).map(|_| rng.random_range(-0.5..0.5)).collect(),
+            set: (0..b).map(|_| rng.random_range(0..7)).collect(),
+            theta: (0..b * 8).map(|_| rng.random_range(-1.0..1.0)).collect(),
+            value: (0..b).map(|_| rng.random_range(0.0..2.0)).collect(),
+            level: (0..b).map(|_| rng.random_range(0..3)).collect(),
+        })
+        .collect();
+    for batch in &batches[..10] {
+        learner.update(batch, &mut rng)?;
     }
     let t0 = Instant::now();
-    let mut n = 0u64;
+    let mut n = 0usize;
     while t0.elapsed().as_secs_f64() < seconds {
-        learner.update(&batch, &mut rng)?;
+        learner.update(&batches[n % batches.len()], &mut rng)?;
         n += 1;
     }
     Ok((n as f64 / t0.elapsed().as_secs_f64(), b))

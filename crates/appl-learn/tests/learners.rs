@@ -160,3 +160,39 @@ fn temperature_moves_the_policy_entropy_toward_its_target() {
     assert!(alpha > 1e-3, "α rose from 1e-3 to {alpha}");
     assert!((entropy - -4.0).abs() < 1.5, "entropy {entropy} vs target −4");
 }
+
+#[test]
+fn offline_fit_learns_the_rule_of_a_recorded_sample_log() {
+    use appl_learn::dataset::Dataset;
+    use appl_learn::observation::{BEAMS, Normalization};
+    use appl_learn::record::read_samples;
+    use appl_learn::train::{Hyper, fit};
+    // Near obstacles (1 m everywhere) set 1 is praised and set 0 scolded; in the open, the reverse.
+    let mut text = String::new();
+    for i in 0..400u64 {
+        let near = i % 2 == 0;
+        let set = (i / 2 % 2) as u16;
+        let good = (near && set == 1) || (!near && set == 0);
+        let line = serde_json::json!({
+            "kind": "sample", "episode": i, "time": 1.0, "world": "barn:0",
+            "obs": {"ranges_mm": vec![if near { 1000u16 } else { 5000 }; BEAMS], "goal_direction": 0.0},
+            "action": {"set": set}, "feedback": if good { 1.8 } else { 0.1 },
+        });
+        text += &format!("{line}\n");
+    }
+    let hyper = Hyper::paper(appl_learn::Method::Discrete, Levels::Discrete(2));
+    let mut dataset = Dataset::new(BEAMS, 400);
+    let summary = read_samples(&text, Some(2), |e| hyper.scale.level_of(e, 2) as u16, &mut dataset).unwrap();
+    assert_eq!(summary.samples, 400);
+    let mut learner = hyper.learner(2, 0).unwrap();
+    fit(&hyper, &mut learner, &dataset, 300, 0).unwrap();
+    let policy = learner.policy().unwrap();
+    let norm = Normalization::default();
+    let features = |mm: u16| {
+        norm.features(&appl_learn::observation::CompactObservation { ranges_mm: vec![mm; BEAMS], goal_direction: 0.0 })
+    };
+    let mut r = rng(5);
+    let act = |x: &[f32], r: &mut Xoshiro256PlusPlus| policy.act(x, appl_learn::Explore::None, r).unwrap();
+    assert_eq!(act(&features(1000), &mut r), appl_learn::dataset::Action::Set(1));
+    assert_eq!(act(&features(5000), &mut r), appl_learn::dataset::Action::Set(0));
+}

@@ -187,11 +187,4 @@ impl ContinuousPolicy {
         critic_expected(&self.critic, &self.head, &matrix(x.to_vec(), n, OBS_DIM)?, &matrix(theta.to_vec(), n, DIM)?)?
             .to_vec1()
     }
-
-    /// −log π-based entropy estimate of the policy at x, from `samples` draws (nats).
-    pub fn entropy(&self, x: &[f32], samples: usize, rng: &mut impl Rng) -> Result<f32> {
-        let xs: Vec<f32> = x.iter().copied().cycle().take(samples * OBS_DIM).collect();
-        let s = actor_sample(&self.actor, &matrix(xs, samples, OBS_DIM)?, &gaussian(samples, rng)?)?;
-        Ok(-s.log_prob.mean_all()?.to_scalar::<f32>()?)
-    }
 }

@@ -51,14 +51,6 @@ impl Vars {
             .collect::<Result<_>>()?;
         Ok(Vars { named })
     }
-
-    /// Overwrites these values with `other`'s (same names and shapes).
-    pub fn assign_from(&self, other: &Vars) -> Result<()> {
-        for ((_, a), (_, b)) in self.named.iter().zip(&other.named) {
-            a.set(b.as_tensor())?;
-        }
-        Ok(())
-    }
 }
 
 /// x · Wᵀ for a first layer whose input needs no gradient (observations). candle's matmul

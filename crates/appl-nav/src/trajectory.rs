@@ -305,6 +305,7 @@ impl TrajectoryPlanner {
                         // Reproduced literally, including the left/right naming swap **[quirk]**:
                         // a right turn (ω < 0) is refused by `stuck_left`, a left turn by `stuck_right`.
                         if (vth_samp < 0.0 && !self.stuck_left) || (vth_samp > 0.0 && !self.stuck_right) {
+                            // `t` is the scratch rollout (its borrow ended for the goal-grid lookup).
                             best.clone_from(&self.scratch);
                             heading_dist = ahead;
                         }

@@ -45,7 +45,7 @@ pub fn main_job() -> Result<()> {
     let sim_cfg = SimConfig::default();
     let seed = crate::run::run_seed(0, &world, 0);
     let (line, trace) =
-        crate::run::run_fixed(&world, &sim_cfg, &appl_nav::move_base::NavConfig::default(), &params, seed, true)?;
+        crate::run::run_one(&world, &sim_cfg, &appl_nav::move_base::NavConfig::default(), &params, seed, true)?;
     let trace = trace.expect("trace requested");
     let dir = crate::default_results_dir();
     let (png, json) = (dir.join("run-barn-0.png"), dir.join("run-barn-0.trace.json"));

@@ -121,8 +121,8 @@ impl Chooser {
     }
 }
 
-/// Runs one episode with fixed θ or a learned policy.
-pub fn run_fixed(
+/// Runs one episode, θ fixed or chosen by a learned policy.
+pub fn run_one(
     world: &World,
     sim_cfg: &SimConfig,
     nav_cfg: &NavConfig,
@@ -238,7 +238,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
             pool.install(|| {
                 jobs.iter().enumerate().par_bridge().for_each_with(tx, |tx, (i, &(w, r))| {
                     let world = &worlds[w];
-                    let result = run_fixed(world, sim_cfg, nav_cfg, chooser, run_seed(args.seed, world, r), want_trace)
+                    let result = run_one(world, sim_cfg, nav_cfg, chooser, run_seed(args.seed, world, r), want_trace)
                         .map(|(mut line, t)| {
                             line.run = r;
                             (line, t)

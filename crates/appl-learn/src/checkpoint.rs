@@ -4,7 +4,13 @@
 //! temporary name and renamed, weights first; the JSON records the weights' length and FNV-1a
 //! hash, so a truncated, corrupt or mismatched pair is refused with a clear error.
 
-use crate::policy::{Learner, Method, Policy};
+use crate::appli::{AppliPolicy, Classifier};
+use crate::appli_train::AppliHyper;
+use crate::applr::{ApplrHyper, ApplrPolicy};
+use crate::context::Context;
+use crate::nets::Vars;
+use crate::policy::{Deployed, Learner, Method, Policy};
+use crate::td3::Td3;
 use crate::train::{Hyper, Progress};
 use appl_nav::params::{PARAMS, ParamSet};
 use serde::{Deserialize, Serialize};
@@ -22,9 +28,36 @@ pub struct RangeCard {
     pub integer: bool,
 }
 
-/// The JSON half of a checkpoint.
+/// Each method's hyperparameters, as the card's `hyper` holds them.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum MethodHyper {
+    Apple(Hyper),
+    Appli(AppliHyper),
+    Applr(ApplrHyper),
+}
+
+impl MethodHyper {
+    pub fn validate(&self) -> Result<(), String> {
+        match self {
+            MethodHyper::Apple(h) => h.validate(),
+            MethodHyper::Appli(h) => h.validate(),
+            MethodHyper::Applr(h) => h.validate(),
+        }
+    }
+
+    pub fn apple(&self) -> Option<&Hyper> {
+        match self {
+            MethodHyper::Apple(h) => Some(h),
+            _ => None,
+        }
+    }
+}
+
+/// The JSON half of a checkpoint. Read in two stages: the raw card (with `hyper` left as JSON),
+/// then `hyper` typed by `method`, so an error names the method's own fields.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "RawCard")]
 pub struct ModelCard {
     pub format: String,
     /// The name runs report as their `method` (e.g. `apple-disc-l3`).
@@ -32,7 +65,7 @@ pub struct ModelCard {
     pub method: Method,
     pub library: Vec<ParamSet>,
     pub param_ranges: Vec<RangeCard>,
-    pub hyper: Hyper,
+    pub hyper: MethodHyper,
     pub seed: u64,
     pub threads: usize,
     /// The feedback budget the run was started with.
@@ -47,6 +80,91 @@ pub struct ModelCard {
     pub weights: String,
     pub weights_bytes: u64,
     pub weights_fnv1a: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCard {
+    format: String,
+    name: String,
+    method: Method,
+    library: Vec<ParamSet>,
+    param_ranges: Vec<RangeCard>,
+    hyper: serde_json::Value,
+    seed: u64,
+    threads: usize,
+    budget: u64,
+    worlds: String,
+    progress: Progress,
+    wall_s: f64,
+    code_version: String,
+    weights: String,
+    weights_bytes: u64,
+    weights_fnv1a: String,
+}
+
+impl TryFrom<RawCard> for ModelCard {
+    type Error = String;
+    fn try_from(r: RawCard) -> Result<ModelCard, String> {
+        let typed = |e: serde_json::Error| format!("hyper (for {}): {e}", r.method);
+        let hyper = match r.method {
+            Method::Discrete | Method::Continuous => {
+                MethodHyper::Apple(serde_json::from_value(r.hyper.clone()).map_err(typed)?)
+            }
+            Method::Appli => MethodHyper::Appli(serde_json::from_value(r.hyper.clone()).map_err(typed)?),
+            Method::Applr => MethodHyper::Applr(serde_json::from_value(r.hyper.clone()).map_err(typed)?),
+        };
+        Ok(ModelCard {
+            format: r.format,
+            name: r.name,
+            method: r.method,
+            library: r.library,
+            param_ranges: r.param_ranges,
+            hyper,
+            seed: r.seed,
+            threads: r.threads,
+            budget: r.budget,
+            worlds: r.worlds,
+            progress: r.progress,
+            wall_s: r.wall_s,
+            code_version: r.code_version,
+            weights: r.weights,
+            weights_bytes: r.weights_bytes,
+            weights_fnv1a: r.weights_fnv1a,
+        })
+    }
+}
+
+/// A trained model of any method.
+pub enum Model {
+    Apple(Learner),
+    Appli(Box<Classifier>),
+    Applr(Box<Td3>),
+}
+
+impl Model {
+    pub fn vars(&self) -> &Vars {
+        match self {
+            Model::Apple(l) => l.vars(),
+            Model::Appli(c) => &c.vars,
+            Model::Applr(t) => &t.vars,
+        }
+    }
+}
+
+/// The library indices APPLI's classes select (θ2…θ5 of the library), and a check that the
+/// library has them.
+pub fn appli_class_sets(library: &[ParamSet]) -> Result<Vec<usize>, String> {
+    let sets: Vec<usize> = Context::ALL.iter().map(|c| c.index() + 1).collect();
+    if library.len() < sets.len() + 1 {
+        return Err(format!(
+            "APPLI needs a library of at least {} sets (the default, then {}), this one has {}",
+            sets.len() + 1,
+            Context::ALL.map(|c| c.set_name()).join(", "),
+            library.len()
+        ));
+    }
+    Ok(sets)
 }
 
 /// Why a checkpoint cannot be written or read. Each names the file.
@@ -99,10 +217,11 @@ pub fn current_ranges() -> Vec<RangeCard> {
     PARAMS.iter().map(|p| RangeCard { name: p.name.into(), min: p.min, max: p.max, integer: p.integer }).collect()
 }
 
-/// Saves `learner` as `card_file` (JSON) plus its weights beside it. `card.weights*` are filled in.
-pub fn save(card_file: &Path, card: &ModelCard, learner: &Learner) -> Result<(), CheckpointError> {
+/// Saves the model's `vars` as `card_file` (JSON) plus its weights beside it. `card.weights*`
+/// are filled in.
+pub fn save(card_file: &Path, card: &ModelCard, vars: &Vars) -> Result<(), CheckpointError> {
     let weights_file = card_file.with_extension("safetensors");
-    let tensors = learner.vars().tensors();
+    let tensors = vars.tensors();
     let bytes = safetensors_bytes(&tensors)
         .map_err(|e| CheckpointError::Weights { file: weights_file.clone(), message: e.to_string() })?;
     write_atomic(&weights_file, &bytes)?;
@@ -122,11 +241,24 @@ fn safetensors_bytes(tensors: &std::collections::HashMap<String, candle_core::Te
     safetensors::tensor::serialize(named, None).map_err(|e| candle_core::Error::Msg(e.to_string()))
 }
 
-/// A loaded model: its card, the learner with the saved weights, and its frozen policy.
+/// A loaded model: its card, the model with the saved weights, and its frozen policy.
 pub struct Loaded {
     pub card: ModelCard,
-    pub learner: Learner,
+    pub model: Model,
     pub policy: Policy,
+}
+
+impl Loaded {
+    /// Ready to drive.
+    pub fn deployed(&self) -> Deployed {
+        Deployed {
+            name: self.card.name.clone(),
+            method: self.card.method,
+            policy: self.policy.clone(),
+            library: self.card.library.clone(),
+            normalization: self.card.hyper.apple().map(|h| h.normalization).unwrap_or_default(),
+        }
+    }
 }
 
 /// Reads and checks a checkpoint (`DIR`, `DIR/NAME.json` or `DIR/NAME`).
@@ -140,8 +272,10 @@ pub fn load(path: &Path) -> Result<Loaded, CheckpointError> {
         return Err(mismatch(format!("format `{}`, this build reads `{FORMAT}`", card.format)));
     }
     card.hyper.validate().map_err(|m| mismatch(format!("hyper: {m}")))?;
-    if card.hyper.method != card.method {
-        return Err(mismatch(format!("method {} but hyper.method {}", card.method, card.hyper.method)));
+    if let MethodHyper::Apple(h) = &card.hyper
+        && h.method != card.method
+    {
+        return Err(mismatch(format!("method {} but hyper.method {}", card.method, h.method)));
     }
     if card.library.is_empty() {
         return Err(mismatch("the library is empty".into()));
@@ -169,8 +303,32 @@ pub fn load(path: &Path) -> Result<Loaded, CheckpointError> {
     }
     let tensors = candle_core::safetensors::load_buffer(&bytes, &candle_core::Device::Cpu)
         .map_err(|e| weights_err(format!("not a safetensors file: {e}")))?;
-    let learner = card.hyper.learner(card.library.len(), card.seed).map_err(|e| weights_err(e.to_string()))?;
-    learner.vars().load(&tensors).map_err(weights_err)?;
-    let policy = learner.policy().map_err(|e| weights_err(e.to_string()))?;
-    Ok(Loaded { card, learner, policy })
+    let built = build(&card).map_err(|e| weights_err(e.to_string()))?;
+    built.vars().load(&tensors).map_err(weights_err)?;
+    let policy = policy_of(&card, &built).map_err(weights_err)?;
+    Ok(Loaded { card, model: built, policy })
+}
+
+/// A model of the card's method and shape (weights drawn from its seed, to be overwritten).
+fn build(card: &ModelCard) -> candle_core::Result<Model> {
+    Ok(match &card.hyper {
+        MethodHyper::Apple(h) => Model::Apple(h.learner(card.library.len(), card.seed)?),
+        MethodHyper::Appli(h) => Model::Appli(Box::new(h.classifier(card.seed)?)),
+        MethodHyper::Applr(h) => Model::Applr(Box::new(h.agent(card.seed)?)),
+    })
+}
+
+/// The frozen policy of a trained model.
+pub fn policy_of(card: &ModelCard, model: &Model) -> Result<Policy, String> {
+    Ok(match (model, &card.hyper) {
+        (Model::Apple(l), _) => l.policy().map_err(|e| e.to_string())?,
+        (Model::Appli(c), MethodHyper::Appli(h)) => {
+            let sets = appli_class_sets(&card.library)?;
+            Policy::Appli(AppliPolicy::new(c.frozen().map_err(|e| e.to_string())?, h.confidence_threshold, sets, 0))
+        }
+        (Model::Applr(t), MethodHyper::Applr(h)) => {
+            Policy::Applr(ApplrPolicy { actor: t.actor().map_err(|e| e.to_string())?, hyper: h.clone() })
+        }
+        _ => return Err(format!("the model does not match method {}", card.method)),
+    })
 }

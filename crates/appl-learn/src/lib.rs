@@ -2,7 +2,11 @@
 //! evaluative feedback. Pure computation: no files, sockets or clocks (checkpoints are the one
 //! module that writes, and it does so atomically).
 
+pub mod appli;
+pub mod appli_train;
+pub mod applr;
 pub mod checkpoint;
+pub mod context;
 pub mod continuous;
 pub mod dataset;
 pub mod discrete;
@@ -13,6 +17,8 @@ pub mod observation;
 pub mod optim;
 pub mod policy;
 pub mod record;
+pub mod special;
+pub mod td3;
 pub mod train;
 
 pub use policy::{Explore, Learner, Method, Policy};

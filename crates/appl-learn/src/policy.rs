@@ -1,11 +1,15 @@
-//! The two APPLE learners behind one type, their frozen policies, and the map between a
-//! policy's action and the θ the planner receives.
+//! The methods, the two APPLE learners behind one type, every method's frozen policy, and the
+//! map between a policy's action and the θ the planner receives.
 
+use crate::appli::AppliPolicy;
+use crate::applr::ApplrPolicy;
 use crate::continuous::{ContinuousApple, ContinuousPolicy, ContinuousRates};
 use crate::dataset::{Action, Batch};
 use crate::discrete::{DiscreteApple, DiscretePolicy};
 use crate::head::Head;
 use crate::nets::Vars;
+use crate::observation::{Normalization, OBS_DIM};
+use appl_nav::navigator::NavObservation;
 use appl_nav::params::{DIM, PARAMS, ParamSet};
 use candle_core::Result;
 use rand::Rng;
@@ -13,13 +17,26 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 
-/// Which APPLE.
+/// A learned parameter policy: the two APPLEs and the paper's two learned baselines.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Method {
     #[serde(rename = "apple-disc")]
     Discrete,
     #[serde(rename = "apple-cont")]
     Continuous,
+    /// Context classifier over the library with a confidence gate.
+    #[serde(rename = "appli")]
+    Appli,
+    /// TD3 in parameter space.
+    #[serde(rename = "applr")]
+    Applr,
+}
+
+impl Method {
+    /// Whether this is one of the APPLE learners (trained from evaluative feedback).
+    pub fn is_apple(self) -> bool {
+        matches!(self, Method::Discrete | Method::Continuous)
+    }
 }
 
 impl fmt::Display for Method {
@@ -27,6 +44,8 @@ impl fmt::Display for Method {
         f.write_str(match self {
             Method::Discrete => "apple-disc",
             Method::Continuous => "apple-cont",
+            Method::Appli => "appli",
+            Method::Applr => "applr",
         })
     }
 }
@@ -37,7 +56,9 @@ impl FromStr for Method {
         match s {
             "apple-disc" => Ok(Method::Discrete),
             "apple-cont" => Ok(Method::Continuous),
-            _ => Err(format!("method `{s}`: expected apple-disc or apple-cont")),
+            "appli" => Ok(Method::Appli),
+            "applr" => Ok(Method::Applr),
+            _ => Err(format!("method `{s}`: expected apple-disc, apple-cont, appli or applr")),
         }
     }
 }
@@ -91,6 +112,7 @@ impl Learner {
                 Learner::Discrete(Box::new(DiscreteApple::new(sets, head, hidden, rates.critic_lr, rng)?))
             }
             Method::Continuous => Learner::Continuous(Box::new(ContinuousApple::new(head, hidden, rates, rng)?)),
+            Method::Appli | Method::Applr => candle_core::bail!("{method} is not learned from feedback"),
         })
     }
 
@@ -134,15 +156,20 @@ pub enum Explore {
 pub enum Policy {
     Discrete(DiscretePolicy),
     Continuous(ContinuousPolicy),
+    Appli(AppliPolicy),
+    Applr(ApplrPolicy),
 }
 
 impl Policy {
-    /// The action for features `x` (one observation).
+    /// An APPLE policy's action for features `x` (one observation, [`OBS_DIM`] values).
     pub fn act(&self, x: &[f32], explore: Explore, rng: &mut impl Rng) -> Result<Action> {
         Ok(match (self, explore) {
             (Policy::Discrete(d), Explore::None) => Action::Set(d.greedy(x)? as u16),
             (Policy::Discrete(d), Explore::Train { epsilon }) => Action::Set(d.act(x, epsilon, rng)? as u16),
             (Policy::Continuous(c), e) => Action::Theta(c.act(x, e != Explore::None, rng)?),
+            (Policy::Appli(_) | Policy::Applr(_), _) => {
+                candle_core::bail!("APPLI and APPLR read planner observations: use Deployed::decide")
+            }
         })
     }
 
@@ -156,6 +183,36 @@ impl Policy {
                 let applied = box_from_theta(&theta);
                 (theta, Action::Theta(applied))
             }
+        }
+    }
+}
+
+/// A model ready to drive: its name, policy, library and input normalisation. What
+/// `appl run --policy` and the teaching UI deploy (no exploration).
+#[derive(Clone)]
+pub struct Deployed {
+    pub name: String,
+    pub method: Method,
+    pub policy: Policy,
+    pub library: Vec<ParamSet>,
+    /// APPLE's inputs (the baselines carry their own preprocessing).
+    pub normalization: Normalization,
+}
+
+impl Deployed {
+    /// θ for what the planner observes now.
+    pub fn decide(&self, obs: &NavObservation) -> Result<ParamSet> {
+        match &self.policy {
+            Policy::Discrete(_) | Policy::Continuous(_) => {
+                let mut x = vec![0.0f32; OBS_DIM];
+                self.normalization.observe(obs, &mut x);
+                // Deployment is deterministic; the generator only satisfies the signature.
+                let mut rng = <rand_xoshiro::Xoshiro256PlusPlus as rand::SeedableRng>::seed_from_u64(0);
+                let action = self.policy.act(&x, Explore::None, &mut rng)?;
+                Ok(self.policy.apply(action, &self.library).0)
+            }
+            Policy::Appli(p) => Ok(self.library[p.choose(obs.ranges)?].clone()),
+            Policy::Applr(p) => Ok(theta_from_box(&p.act(obs)?, "applr")),
         }
     }
 }

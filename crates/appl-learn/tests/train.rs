@@ -1,6 +1,6 @@
 //! Online training end to end on real BARN worlds (tiny budgets), determinism, and checkpoints.
 
-use appl_learn::checkpoint::{self, CheckpointError, ModelCard, current_ranges};
+use appl_learn::checkpoint::{self, CheckpointError, MethodHyper, Model, ModelCard, current_ranges};
 use appl_learn::feedback::Levels;
 use appl_learn::observation::OBS_DIM;
 use appl_learn::policy::{Explore, Learner, Method};
@@ -71,7 +71,7 @@ fn card(spec: &TrainSpec, progress: Progress) -> ModelCard {
         method: spec.hyper.method,
         library: spec.library.clone(),
         param_ranges: current_ranges(),
-        hyper: spec.hyper.clone(),
+        hyper: MethodHyper::Apple(spec.hyper.clone()),
         seed: spec.seed,
         threads: spec.threads,
         budget: spec.budget,
@@ -92,7 +92,7 @@ fn a_checkpoint_round_trip_gives_bit_identical_predictions_and_bad_files_are_ref
     let s = spec(Method::Continuous, Levels::Continuous, 40, 9);
     let (learner, progress, _) = run(&s);
     let file = dir.join("model.json");
-    checkpoint::save(&file, &card(&s, progress.clone()), &learner).unwrap();
+    checkpoint::save(&file, &card(&s, progress.clone()), learner.vars()).unwrap();
     let loaded = checkpoint::load(&dir).unwrap();
     assert_eq!(loaded.card.progress, progress);
     let mut r1 = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(0);
@@ -101,7 +101,8 @@ fn a_checkpoint_round_trip_gives_bit_identical_predictions_and_bad_files_are_ref
     let a = learner.policy().unwrap().act(&x, Explore::None, &mut r1).unwrap();
     let b = loaded.policy.act(&x, Explore::None, &mut r2).unwrap();
     assert_eq!(a, b);
-    assert_eq!(weights(&learner), weights(&loaded.learner));
+    let Model::Apple(loaded_learner) = &loaded.model else { panic!("an APPLE model") };
+    assert_eq!(weights(&learner), weights(loaded_learner));
 
     // Truncated weights.
     let weights_file = dir.join("model.safetensors");
@@ -118,7 +119,7 @@ fn a_checkpoint_round_trip_gives_bit_identical_predictions_and_bad_files_are_ref
     // A card whose weights are another model's (right hash, wrong shapes).
     let d = spec(Method::Discrete, Levels::Discrete(3), 20, 1);
     let (dl, dp, _) = run(&d);
-    checkpoint::save(&dir.join("other.json"), &card(&d, dp), &dl).unwrap();
+    checkpoint::save(&dir.join("other.json"), &card(&d, dp), dl.vars()).unwrap();
     let mut other: serde_json::Value = serde_json::from_str(&text).unwrap();
     let o: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("other.json")).unwrap()).unwrap();
     for k in ["weights", "weights_bytes", "weights_fnv1a"] {

@@ -215,7 +215,13 @@ impl Drive {
     /// Runs [`PARAM_PERIOD_TICKS`] controller periods, or fewer if the episode ends first.
     /// Returns whether the episode has ended.
     pub fn run_period(&mut self, sim: &mut Sim, planner: &mut dyn Planner) -> bool {
-        for _ in 0..PARAM_PERIOD_TICKS {
+        self.run_ticks(sim, planner, PARAM_PERIOD_TICKS)
+    }
+
+    /// Runs `ticks` controller periods, or fewer if the episode ends first. Returns whether the
+    /// episode has ended.
+    pub fn run_ticks(&mut self, sim: &mut Sim, planner: &mut dyn Planner, ticks: u64) -> bool {
+        for _ in 0..ticks {
             if sim.status().is_done() {
                 break;
             }

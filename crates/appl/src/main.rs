@@ -1,5 +1,6 @@
 //! `appl`: the command line. Thin wiring over the library crates; all I/O lives here.
 
+mod baselines;
 mod bench;
 mod commands;
 mod files;
@@ -25,7 +26,8 @@ enum Command {
     Simulate(commands::SimulateArgs),
     /// Drive the navigation stack (move_base + navfn + DWA) with a parameter set over worlds × runs.
     Run(run::RunArgs),
-    /// Train an APPLE parameter policy from (simulated) evaluative feedback on the BARN training worlds.
+    /// Train a parameter policy on the BARN training worlds: APPLE from (simulated) evaluative
+    /// feedback, or the baselines APPLI and APPLR.
     Train(train::TrainArgs),
     /// List the 8 APPLE parameters (ROS names, units, ranges, what each trades off) and the library θ1…θ7.
     Params {

@@ -82,15 +82,7 @@ pub enum Chooser {
     /// One parameter set for the whole run.
     Fixed(ParamSet),
     /// A learned policy, asked at 1 Hz.
-    Policy(Box<Learned>),
-}
-
-/// A deployed model.
-pub struct Learned {
-    pub name: String,
-    pub policy: appl_learn::Policy,
-    pub library: Vec<ParamSet>,
-    pub normalization: appl_learn::observation::Normalization,
+    Policy(Box<appl_learn::policy::Deployed>),
 }
 
 impl Chooser {
@@ -112,12 +104,7 @@ impl Chooser {
     /// Loads `--policy PATH`.
     pub fn load_policy(path: &std::path::Path) -> Result<Chooser> {
         let loaded = appl_learn::checkpoint::load(path).with_context(|| format!("--policy {}", path.display()))?;
-        Ok(Chooser::Policy(Box::new(Learned {
-            name: loaded.card.name,
-            policy: loaded.policy,
-            library: loaded.card.library,
-            normalization: loaded.card.hyper.normalization,
-        })))
+        Ok(Chooser::Policy(Box::new(loaded.deployed())))
     }
 }
 
@@ -136,17 +123,11 @@ pub fn run_one(
     let out = match chooser {
         Chooser::Fixed(p) => run_episode(world, &mut sim, &mut nav, seed, &p.name, trace, &mut |_| None)?,
         Chooser::Policy(l) => {
-            let mut x = vec![0.0f32; appl_learn::observation::OBS_DIM];
-            // Deployment draws no random numbers; the generator only satisfies the signature.
-            let mut rng = appl_world::seed::stream(seed, &[label("policy")]);
-            run_episode(world, &mut sim, &mut nav, seed, &l.name, trace, &mut |obs| {
-                l.normalization.observe(obs, &mut x);
-                match l.policy.act(&x, appl_learn::Explore::None, &mut rng) {
-                    Ok(action) => Some(l.policy.apply(action, &l.library).0),
-                    Err(e) => {
-                        choice_error.get_or_insert(e);
-                        None
-                    }
+            run_episode(world, &mut sim, &mut nav, seed, &l.name, trace, &mut |obs| match l.decide(obs) {
+                Ok(theta) => Some(theta),
+                Err(e) => {
+                    choice_error.get_or_insert(e);
+                    None
                 }
             })?
         }
@@ -288,14 +269,18 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&serde_json::json!({ "summary": summary }))?);
     } else {
+        let mean_time = if summary.success_rate > 0.0 {
+            format!("{:.2} s", summary.mean_time_success_s)
+        } else {
+            "n/a (no successes)".into()
+        };
         println!(
-            "{}: {} runs, success {:.1}%, collision {:.1}%, timeout {:.1}%, mean time (successes) {:.2} s, mean score {:.4}",
+            "{}: {} runs, success {:.1}%, collision {:.1}%, timeout {:.1}%, mean time (successes) {mean_time}, mean score {:.4}",
             summary.method,
             summary.runs,
             100.0 * summary.success_rate,
             100.0 * summary.collision_rate,
             100.0 * summary.timeout_rate,
-            summary.mean_time_success_s,
             summary.mean_nav_metric
         );
     }

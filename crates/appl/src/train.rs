@@ -1,9 +1,10 @@
 //! `appl train`: APPLE's online training on the BARN training worlds, with a progress bar, a
-//! learning curve (CSV + PNG) and checkpoints in the output directory.
+//! learning curve (CSV + PNG) and checkpoints in the output directory. The baselines APPLI and
+//! APPLR train through the same command (`crate::baselines`).
 
 use crate::files::write_atomic;
 use anyhow::{Context, Result, bail};
-use appl_learn::checkpoint::{self, ModelCard, current_ranges};
+use appl_learn::checkpoint::{self, MethodHyper, Model, ModelCard, current_ranges};
 use appl_learn::feedback::Levels;
 use appl_learn::policy::{Learner, Method};
 use appl_learn::train::{Hyper, Progress, RoundStats, TrainSpec, train as train_loop};
@@ -19,15 +20,18 @@ use std::time::Instant;
 
 #[derive(Args)]
 pub struct TrainArgs {
-    /// apple-disc (library + DQN-like head, ε-greedy) or apple-cont (actor–critic over the box).
+    /// apple-disc (library + DQN-like head, ε-greedy), apple-cont (actor–critic over the box),
+    /// or the baselines appli (context classifier over the library) and applr (TD3 in θ space).
     #[arg(long, default_value = "apple-disc")]
     pub method: String,
-    /// Feedback levels: 2, 3, 5, 10, … or inf (continuous feedback).
+    /// Feedback levels: 2, 3, 5, 10, … or inf (continuous feedback). APPLE only.
     #[arg(long, default_value = "3")]
     pub levels: String,
-    /// Feedback signals to collect in total (the paper: 2500000).
-    #[arg(long, default_value_t = 20_000)]
-    pub feedback: u64,
+    /// The training budget: feedback signals for APPLE (default 20000; the paper: 2500000),
+    /// labelled context scans for APPLI (default 15000), environment steps of 1 s for APPLR
+    /// (default 20000).
+    #[arg(long, visible_alias = "budget")]
+    pub feedback: Option<u64>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Output directory (model.json, model.safetensors, curve.csv, curve.png).
@@ -97,19 +101,31 @@ pub fn load_library(path: &Path) -> Result<Vec<ParamSet>> {
     Ok(sets)
 }
 
-fn load_hyper(base: Hyper, path: &Path) -> Result<Hyper> {
+/// `base` with the fields of a TOML file replaced (nested tables merge field by field); an
+/// unknown field is an error naming its dotted path.
+pub fn load_hyper<T: serde::Serialize + serde::de::DeserializeOwned>(
+    base: T,
+    path: &Path,
+    validate: impl Fn(&T) -> std::result::Result<(), String>,
+) -> Result<T> {
+    fn merge(into: &mut toml::Table, from: toml::Table, at: &str) -> std::result::Result<(), String> {
+        for (k, v) in from {
+            let name = if at.is_empty() { k.clone() } else { format!("{at}.{k}") };
+            match (into.get_mut(&k), v) {
+                (None, _) => return Err(format!("unknown field `{name}`")),
+                (Some(toml::Value::Table(t)), toml::Value::Table(v)) => merge(t, v, &name)?,
+                (Some(slot), v) => *slot = v,
+            }
+        }
+        Ok(())
+    }
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let overrides: toml::Table =
         toml::from_str(&text).with_context(|| format!("hyperparameters {}", path.display()))?;
     let mut merged = toml::Table::try_from(&base).context("hyperparameters serialise")?;
-    for (k, v) in overrides {
-        if !merged.contains_key(&k) {
-            bail!("hyperparameters {}: unknown field `{k}`", path.display());
-        }
-        merged.insert(k, v);
-    }
-    let hyper: Hyper = merged.try_into().with_context(|| format!("hyperparameters {}", path.display()))?;
-    hyper.validate().map_err(|m| anyhow::anyhow!("hyperparameters {}: {m}", path.display()))?;
+    merge(&mut merged, overrides, "").map_err(|m| anyhow::anyhow!("hyperparameters {}: {m}", path.display()))?;
+    let hyper: T = merged.try_into().with_context(|| format!("hyperparameters {}", path.display()))?;
+    validate(&hyper).map_err(|m| anyhow::anyhow!("hyperparameters {}: {m}", path.display()))?;
     Ok(hyper)
 }
 
@@ -155,7 +171,7 @@ fn plot_curve(dir: &Path, title: &str, rows: &[String], method: Method) -> Resul
     use appl_render::{Chart, Panel};
     let explore = match method {
         Method::Discrete => Panel { y_label: "ε".into(), series: vec![("ε".into(), col(5))] },
-        Method::Continuous => Panel { y_label: "α (temperature)".into(), series: vec![("α".into(), col(6))] },
+        _ => Panel { y_label: "α (temperature)".into(), series: vec![("α".into(), col(6))] },
     };
     let chart = Chart {
         title: title.into(),
@@ -183,18 +199,52 @@ pub fn model_name(method: Method, levels: Levels) -> String {
     format!("{method}-l{levels}")
 }
 
-pub fn train(args: &TrainArgs) -> Result<()> {
-    let method: Method = args.method.parse().map_err(anyhow::Error::msg).context("--method")?;
-    let levels: Levels = args.levels.parse().map_err(anyhow::Error::msg).context("--levels")?;
-    let out = args.out.clone().unwrap_or_else(|| crate::default_results_dir().join(model_name(method, levels)));
-    let card_file = out.join("model.json");
+/// `--threads` or all cores.
+pub fn thread_count(args: &TrainArgs) -> Result<usize> {
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if threads == 0 {
         bail!("--threads must be at least 1");
     }
-    if args.feedback == 0 {
-        bail!("--feedback must be at least 1");
+    Ok(threads)
+}
+
+/// The budget (`--feedback`/`--budget` or the method's default).
+pub fn budget(args: &TrainArgs, default: u64) -> Result<u64> {
+    let b = args.feedback.unwrap_or(default);
+    if b == 0 {
+        bail!("--feedback (the budget) must be at least 1");
     }
+    Ok(b)
+}
+
+/// The progress bar of a training stage (hidden with `--quiet`).
+pub fn progress_bar(quiet: bool, len: u64, unit: &str) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let b = indicatif::ProgressBar::new(len);
+    b.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{elapsed_precise}} [{{bar:30}}] {{pos}}/{{len}} {unit} ({{per_sec}}, eta {{eta}}) {{msg}}"
+        ))
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    b
+}
+
+pub fn train(args: &TrainArgs) -> Result<()> {
+    let method: Method = args.method.parse().map_err(anyhow::Error::msg).context("--method")?;
+    match method {
+        Method::Appli => return crate::baselines::train_appli(args),
+        Method::Applr => return crate::baselines::train_applr(args),
+        Method::Discrete | Method::Continuous => {}
+    }
+    let levels: Levels = args.levels.parse().map_err(anyhow::Error::msg).context("--levels")?;
+    let out = args.out.clone().unwrap_or_else(|| crate::default_results_dir().join(model_name(method, levels)));
+    let card_file = out.join("model.json");
+    let threads = thread_count(args)?;
+    let budget = budget(args, 20_000)?;
     if let Some(log) = &args.from_samples {
         return train_offline(args, method, levels, log, &out, &card_file);
     }
@@ -205,30 +255,34 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     };
     let (mut learner, mut card, progress) = if args.resume {
         let loaded = checkpoint::load(&card_file).with_context(|| format!("--resume from {}", out.display()))?;
-        if loaded.card.method != method || loaded.card.hyper.levels != levels {
+        let saved_levels = loaded.card.hyper.apple().map(|h| h.levels);
+        let (Model::Apple(learner), true) =
+            (loaded.model, loaded.card.method == method && saved_levels == Some(levels))
+        else {
             bail!(
-                "--resume: {} holds {} with {} levels, not {} with {} levels",
+                "--resume: {} holds {} ({}), not {} with {} levels",
                 card_file.display(),
+                loaded.card.name,
                 loaded.card.method,
-                loaded.card.hyper.levels,
                 method,
                 levels
             );
-        }
+        };
         let p = loaded.card.progress.clone();
-        (loaded.learner, loaded.card, p)
+        (learner, loaded.card, p)
     } else {
         if card_file.exists() {
             bail!("{} already holds a model: pass --resume to continue it, or choose another --out", out.display());
         }
         let (library, hyper) = library_and_hyper(args, method, levels)?;
         let learner = hyper.learner(library.len(), args.seed)?;
-        let card = new_card(args, method, levels, hyper, library, threads, args.world.clone());
+        let card = new_card(args, model_name(method, levels), method, MethodHyper::Apple(hyper), library, threads);
         (learner, card, Progress::default())
     };
     let curve_file = out.join("curve.csv");
     let title = format!("{} on {} (seed {})", card.name, card.worlds, card.seed);
-    if progress.feedback >= args.feedback {
+    let hyper = card.hyper.apple().expect("an APPLE card").clone();
+    if progress.feedback >= budget {
         let rows: Vec<String> = std::fs::read_to_string(&curve_file)
             .map(|t| t.lines().skip(1).map(String::from).collect())
             .unwrap_or_default();
@@ -239,20 +293,20 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             "{} already has {} feedback signals (≥ --feedback {}); learning curve redrawn, nothing to train",
             out.display(),
             progress.feedback,
-            args.feedback
+            budget
         );
         return Ok(());
     }
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    card.budget = args.feedback;
+    card.budget = budget;
     card.threads = threads;
     let spec = TrainSpec {
-        hyper: card.hyper.clone(),
+        hyper,
         library: card.library.clone(),
         worlds: Arc::new(worlds),
         sim: crate::commands::sim_config(args.noise),
         nav,
-        budget: args.feedback,
+        budget,
         seed: card.seed,
         threads,
     };
@@ -261,21 +315,9 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     } else {
         Vec::new()
     };
-    let every = args.checkpoint_every.unwrap_or((args.feedback / 10).max(1000));
-    let bar = if args.quiet {
-        indicatif::ProgressBar::hidden()
-    } else {
-        let b = indicatif::ProgressBar::new(args.feedback);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] {pos}/{len} feedback ({per_sec}, eta {eta}) {msg}",
-            )
-            .expect("a valid template")
-            .progress_chars("=> "),
-        );
-        b.set_position(progress.feedback);
-        b
-    };
+    let every = args.checkpoint_every.unwrap_or((budget / 10).max(1000));
+    let bar = progress_bar(args.quiet, budget, "feedback");
+    bar.set_position(progress.feedback);
     let start = Instant::now();
     let wall_before = card.wall_s;
     let mut last_saved = progress.feedback;
@@ -286,7 +328,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         bar.set_position(s.progress.feedback);
         let explore = match method {
             Method::Discrete => format!("ε {:.3}", s.epsilon),
-            Method::Continuous => format!("α {:.4}", s.alpha),
+            _ => format!("α {:.4}", s.alpha),
         };
         bar.set_message(format!(
             "{explore}  e {:.3}  loss {:.4}  success {:.0}%",
@@ -294,12 +336,12 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             s.loss,
             100.0 * s.success_rate
         ));
-        if s.progress.feedback - last_saved >= every || s.progress.feedback >= args.feedback {
+        if s.progress.feedback - last_saved >= every || s.progress.feedback >= budget {
             last_saved = s.progress.feedback;
             let mut c = card.clone();
             c.progress = s.progress.clone();
             c.wall_s = wall;
-            let saved = checkpoint::save(&card_file, &c, learner)
+            let saved = checkpoint::save(&card_file, &c, learner.vars())
                 .map_err(anyhow::Error::from)
                 .and_then(|()| write_atomic(&curve_file, format!("{CURVE_HEADER}\n{}\n", rows.join("\n")).as_bytes()))
                 .and_then(|()| plot_curve(&out, &title, &rows, method));
@@ -338,7 +380,7 @@ fn library_and_hyper(args: &TrainArgs, method: Method, levels: Levels) -> Result
     };
     let mut hyper = Hyper::paper(method, levels);
     if let Some(p) = &args.hyper {
-        hyper = load_hyper(hyper, p)?;
+        hyper = load_hyper(hyper, p, Hyper::validate)?;
         if hyper.method != method || hyper.levels != levels {
             bail!("--hyper {}: method and levels come from --method and --levels", p.display());
         }
@@ -346,26 +388,26 @@ fn library_and_hyper(args: &TrainArgs, method: Method, levels: Levels) -> Result
     Ok((library, hyper))
 }
 
-fn new_card(
+/// A fresh card for a run of `args` (training worlds `--world`).
+pub fn new_card(
     args: &TrainArgs,
+    name: String,
     method: Method,
-    levels: Levels,
-    hyper: Hyper,
+    hyper: MethodHyper,
     library: Vec<ParamSet>,
     threads: usize,
-    worlds: String,
 ) -> ModelCard {
     ModelCard {
         format: String::new(),
-        name: model_name(method, levels),
+        name,
         method,
         library,
         param_ranges: current_ranges(),
         hyper,
         seed: args.seed,
         threads,
-        budget: args.feedback,
-        worlds,
+        budget: args.feedback.unwrap_or(0),
+        worlds: args.world.clone(),
         progress: Progress::default(),
         wall_s: 0.0,
         code_version: format!("{} ({})", env!("CARGO_PKG_VERSION"), env!("APPL_GIT_REV")),
@@ -408,11 +450,12 @@ fn train_offline(
     let start = Instant::now();
     let stats = appl_learn::train::fit(&hyper, &mut learner, &dataset, updates, args.seed)?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let mut card = new_card(args, method, levels, hyper, library, 1, format!("samples:{}", log.display()));
+    let mut card = new_card(args, model_name(method, levels), method, MethodHyper::Apple(hyper), library, 1);
+    card.worlds = format!("samples:{}", log.display());
     card.progress = Progress { feedback: summary.samples as u64, updates, ..Progress::default() };
     card.budget = summary.samples as u64;
     card.wall_s = start.elapsed().as_secs_f64();
-    checkpoint::save(card_file, &card, &learner)?;
+    checkpoint::save(card_file, &card, learner.vars())?;
     println!(
         "{}: {} samples ({} silent, {} other lines skipped), {} updates, final loss {:.4}; model in {}",
         card.name,

@@ -408,3 +408,123 @@ fn train_from_samples_fits_a_recorded_log_and_names_bad_lines() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_baselines_train_deploy_and_refuse_mismatched_or_bad_input() {
+    let dir = temp_dir("baselines");
+    // APPLI: a few labelled scans from two worlds, a short fit.
+    let hyper = dir.join("appli.toml");
+    std::fs::write(&hyper, "epochs = 3\n[classifier]\nfilters = 8\n").unwrap();
+    let appli = dir.join("appli");
+    let o = appl(&[
+        "train",
+        "--method",
+        "appli",
+        "--budget",
+        "400",
+        "--world",
+        "barn:0..8",
+        "--hyper",
+        hyper.to_str().unwrap(),
+        "--out",
+        appli.to_str().unwrap(),
+        "--quiet",
+        "--threads",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in ["model.json", "model.safetensors", "curve.csv", "curve.png", "contexts.json"] {
+        assert!(appli.join(f).is_file(), "appli: {f} missing");
+    }
+    let card: serde_json::Value = serde_json::from_slice(&std::fs::read(appli.join("model.json")).unwrap()).unwrap();
+    assert_eq!((card["method"].as_str(), card["progress"]["feedback"].as_u64()), (Some("appli"), Some(400)));
+    assert_eq!(card["hyper"]["classifier"]["filters"], 8, "nested overrides merge field by field");
+    assert_eq!(card["hyper"]["classifier"]["kernel"], 40);
+
+    // APPLR: a tiny agent for a few steps.
+    let hyper = dir.join("applr.toml");
+    std::fs::write(&hyper, "warmup_steps = 16\nround_steps = 10\n[td3]\nhidden = [16, 16]\nbatch_size = 8\n").unwrap();
+    let applr = dir.join("applr");
+    let train_applr = |budget: &str, resume: bool| {
+        let mut a = vec![
+            "train",
+            "--method",
+            "applr",
+            "--budget",
+            budget,
+            "--world",
+            "barn:0",
+            "--hyper",
+            hyper.to_str().unwrap(),
+            "--out",
+            applr.to_str().unwrap(),
+            "--quiet",
+            "--threads",
+            "1",
+        ];
+        if resume {
+            a.push("--resume");
+        }
+        appl(&a)
+    };
+    let o = train_applr("40", false);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = train_applr("60", true);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let card: serde_json::Value = serde_json::from_slice(&std::fs::read(applr.join("model.json")).unwrap()).unwrap();
+    assert_eq!(card["method"], "applr");
+    assert!(card["progress"]["feedback"].as_u64().unwrap() >= 60);
+
+    // Both deploy through `run --policy`, named after the method.
+    for (model, name) in [(&appli, "appli"), (&applr, "applr")] {
+        let o = appl(&["run", "--world", "barn:3", "--policy", model.to_str().unwrap(), "--json"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let first: serde_json::Value = serde_json::from_str(stdout(&o).lines().next().unwrap()).unwrap();
+        assert_eq!(first["method"], name);
+    }
+
+    // Resuming one method's directory as another is refused; so is a card whose hyper is another method's.
+    let o = appl(&[
+        "train",
+        "--method",
+        "applr",
+        "--budget",
+        "80",
+        "--out",
+        appli.to_str().unwrap(),
+        "--resume",
+        "--quiet",
+    ]);
+    assert!(!o.status.success() && stderr(&o).contains("not applr"), "{}", stderr(&o));
+    let mut wrong = card.clone();
+    wrong["method"] = "appli".into();
+    std::fs::write(applr.join("model.json"), serde_json::to_vec(&wrong).unwrap()).unwrap();
+    let o = appl(&["run", "--world", "barn:0", "--policy", applr.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("hyper (for appli)"), "{}", stderr(&o));
+    // Bad hyperparameters name the nested field.
+    std::fs::write(&hyper, "[td3]\ngamma = 1.5\n").unwrap();
+    let o = appl(&[
+        "train",
+        "--method",
+        "applr",
+        "--hyper",
+        hyper.to_str().unwrap(),
+        "--out",
+        dir.join("x").to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(!o.status.success() && stderr(&o).contains("td3.gamma"), "{}", stderr(&o));
+    std::fs::write(&hyper, "[td3]\ngama = 0.9\n").unwrap();
+    let o = appl(&[
+        "train",
+        "--method",
+        "applr",
+        "--hyper",
+        hyper.to_str().unwrap(),
+        "--out",
+        dir.join("x").to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(!o.status.success() && stderr(&o).contains("td3.gama"), "{}", stderr(&o));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,268 @@
+//! APPLI's contexts, produced in simulation.
+//!
+//! In APPLI a context is a place where a person corrected the robot and tied it to one library set
+//! (curve → θ2, narrow_corridor → θ3, open_space → θ4, narrow_entrance → θ5). Here a documented
+//! geometric rule plays the person: it reads the true world (as someone watching would see it)
+//! around the robot and along the next metre of the plan the robot is following:
+//!
+//! - `c0`: clearance at the robot, the distance from `base_link` to the nearest cylinder surface (m);
+//! - `c1`: the least clearance along the next [`ContextRule::lookahead_m`] of the global plan (m);
+//! - `width`: the free width across the plan at half the look-ahead, the sum of the two
+//!   perpendicular free distances (each capped at 2 m);
+//! - `turn`: the plan's net heading change over the look-ahead, from the direction of its first
+//!   0.3 m to that of its last 0.3 m (rad).
+//!
+//! The first of these that holds names the context (the defaults are in [`ContextRule`]):
+//!
+//! 1. **open_space**: `c0 ≥ open_c0` and `c1 ≥ open_c1` (nothing near, nothing ahead);
+//! 2. **narrow_entrance**: `c1 < entrance_c1` and `c0 ≥ c1 + entrance_margin` (a gap ahead,
+//!    clearly tighter than here);
+//! 3. **narrow_corridor**: `c0 < corridor_c0`, `c1 < corridor_c1`, `width < corridor_width`
+//!    and `turn < corridor_turn` (tight on both sides and straight);
+//! 4. **curve**: `turn ≥ curve_turn` (the path bends hard);
+//!
+//! and otherwise no context holds (a person would not have corrected the robot there).
+//! All four contexts are left–right symmetric, so the mirror of a context is itself.
+
+use appl_world::World;
+use serde::{Deserialize, Serialize};
+
+/// A context and the library set APPLI ties to it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum Context {
+    Curve,
+    NarrowCorridor,
+    OpenSpace,
+    NarrowEntrance,
+}
+
+impl Context {
+    /// Class order of the classifier.
+    pub const ALL: [Context; 4] =
+        [Context::Curve, Context::NarrowCorridor, Context::OpenSpace, Context::NarrowEntrance];
+
+    /// The library set's name (θ2…θ5 of the paper's Table 1).
+    pub fn set_name(self) -> &'static str {
+        match self {
+            Context::Curve => "curve",
+            Context::NarrowCorridor => "narrow_corridor",
+            Context::OpenSpace => "open_space",
+            Context::NarrowEntrance => "narrow_entrance",
+        }
+    }
+
+    pub fn index(self) -> usize {
+        Context::ALL.iter().position(|&c| c == self).expect("listed")
+    }
+}
+
+/// The thresholds of the rule (metres and radians).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContextRule {
+    pub lookahead_m: f64,
+    pub open_c0: f64,
+    pub open_c1: f64,
+    pub entrance_c1: f64,
+    /// How much roomier it must be here than at the gap ahead.
+    pub entrance_margin: f64,
+    pub corridor_c0: f64,
+    pub corridor_c1: f64,
+    pub corridor_width: f64,
+    pub corridor_turn: f64,
+    pub curve_turn: f64,
+}
+
+impl Default for ContextRule {
+    /// Set from the distributions of the four quantities along Default DWA's drives through
+    /// BARN worlds 0–39 and 200–239 (`examples/contexts.rs` prints the resulting class counts).
+    fn default() -> Self {
+        ContextRule {
+            lookahead_m: 1.0,
+            open_c0: 0.9,
+            open_c1: 0.7,
+            entrance_c1: 0.35,
+            entrance_margin: 0.25,
+            corridor_c0: 0.5,
+            corridor_c1: 0.4,
+            corridor_width: 1.5,
+            corridor_turn: 0.5,
+            curve_turn: 0.8,
+        }
+    }
+}
+
+impl ContextRule {
+    pub fn validate(&self) -> Result<(), String> {
+        let fields = [
+            ("lookahead_m", self.lookahead_m),
+            ("open_c0", self.open_c0),
+            ("open_c1", self.open_c1),
+            ("entrance_c1", self.entrance_c1),
+            ("entrance_margin", self.entrance_margin),
+            ("corridor_c0", self.corridor_c0),
+            ("corridor_c1", self.corridor_c1),
+            ("corridor_width", self.corridor_width),
+            ("corridor_turn", self.corridor_turn),
+            ("curve_turn", self.curve_turn),
+        ];
+        for (name, v) in fields {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("context_rule.{name} is {v}, expected a finite number > 0"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The context at the robot's `pose` ([x, y, yaw], world frame) with `plan` ([x, y] points,
+    /// world frame, from the robot on), or `None`.
+    pub fn label(&self, world: &World, pose: [f64; 3], plan: &[[f64; 2]]) -> Option<Context> {
+        let g = Geometry::measure(world, pose, plan, self.lookahead_m)?;
+        if g.c0 >= self.open_c0 && g.c1 >= self.open_c1 {
+            Some(Context::OpenSpace)
+        } else if g.c1 < self.entrance_c1 && g.c0 >= g.c1 + self.entrance_margin {
+            Some(Context::NarrowEntrance)
+        } else if g.c0 < self.corridor_c0
+            && g.c1 < self.corridor_c1
+            && g.width < self.corridor_width
+            && g.turn < self.corridor_turn
+        {
+            Some(Context::NarrowCorridor)
+        } else if g.turn >= self.curve_turn {
+            Some(Context::Curve)
+        } else {
+            None
+        }
+    }
+}
+
+/// The measured quantities of the rule.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Geometry {
+    pub c0: f64,
+    pub c1: f64,
+    pub width: f64,
+    pub turn: f64,
+}
+
+/// Radius of the disc swept to measure free width, m.
+const PROBE_M: f64 = 0.05;
+
+/// Distance from `p` to the nearest cylinder surface (negative inside one).
+pub fn clearance(world: &World, p: [f64; 2]) -> f64 {
+    world.obstacles.iter().map(|c| ((p[0] - c.x).hypot(p[1] - c.y)) - c.r).fold(f64::INFINITY, f64::min)
+}
+
+/// Free distance from `o` along unit `d`, up to `max`, for a probe disc of radius `probe` (a thin
+/// ray would slip through the few-centimetre gaps between a wall's cylinders).
+fn free_distance(world: &World, o: [f64; 2], d: [f64; 2], max: f64, probe: f64) -> f64 {
+    // Ray–circle intersections against every cylinder: a few hundred, cheap at 4 Hz.
+    let mut best = max;
+    for c in &world.obstacles {
+        let (fx, fy) = (o[0] - c.x, o[1] - c.y);
+        let b = fx * d[0] + fy * d[1];
+        let r = c.r + probe;
+        let disc = b * b - (fx * fx + fy * fy - r * r);
+        if disc >= 0.0 {
+            let t = -b - disc.sqrt();
+            if t >= 0.0 && t < best {
+                best = t;
+            } else if t < 0.0 && -b + disc.sqrt() >= 0.0 {
+                return 0.0; // o inside a cylinder
+            }
+        }
+    }
+    best
+}
+
+/// The points of `plan` up to `length` metres of arc from its start, resampled every `step` m.
+fn resample(plan: &[[f64; 2]], length: f64, step: f64) -> Vec<[f64; 2]> {
+    let mut out = vec![plan[0]];
+    let (mut s, mut next) = (0.0, step);
+    for w in plan.windows(2) {
+        let seg = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
+        while seg > 0.0 && next <= s + seg && next <= length + 1e-9 {
+            let f = (next - s) / seg;
+            out.push([w[0][0] + f * (w[1][0] - w[0][0]), w[0][1] + f * (w[1][1] - w[0][1])]);
+            next += step;
+        }
+        s += seg;
+        if s > length {
+            break;
+        }
+    }
+    out
+}
+
+impl Geometry {
+    /// `None` when the plan is shorter than one 0.1 m chord (nothing to judge).
+    pub fn measure(world: &World, pose: [f64; 3], plan: &[[f64; 2]], lookahead: f64) -> Option<Geometry> {
+        if plan.len() < 2 {
+            return None;
+        }
+        let c0 = clearance(world, [pose[0], pose[1]]);
+        let fine = resample(plan, lookahead, 0.05);
+        let c1 = fine.iter().map(|&p| clearance(world, p)).fold(f64::INFINITY, f64::min);
+        let chords = resample(plan, lookahead, 0.1);
+        if chords.len() < 2 {
+            return None;
+        }
+        // Net heading change between the plan's first and last 0.3 m (navfn's small wiggles cancel).
+        let k = (chords.len() - 1).min(3);
+        let heading = |a: [f64; 2], b: [f64; 2]| (b[1] - a[1]).atan2(b[0] - a[0]);
+        let last = chords.len() - 1;
+        let turn =
+            appl_world::geometry::wrap_angle(heading(chords[last - k], chords[last]) - heading(chords[0], chords[k]))
+                .abs();
+        let mid = chords.len() / 2;
+        let (a, b) = (chords[mid.saturating_sub(1)], chords[mid]);
+        let len = (b[0] - a[0]).hypot(b[1] - a[1]).max(1e-9);
+        let n = [-(b[1] - a[1]) / len, (b[0] - a[0]) / len];
+        let width = free_distance(world, b, n, 2.0, PROBE_M)
+            + free_distance(world, b, [-n[0], -n[1]], 2.0, PROBE_M)
+            + 2.0 * PROBE_M;
+        Some(Geometry { c0, c1, width, turn })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use appl_world::Grid;
+
+    fn empty_world() -> World {
+        let text = vec![".".repeat(30); 30].join("\n");
+        let grid = Grid::from_text(&text).expect("a 30×30 grid");
+        World::new("test", grid, vec![(0, 0)]).expect("a world")
+    }
+
+    #[test]
+    fn open_ground_is_open_space_and_a_right_angle_bend_turns_a_quarter() {
+        let empty = empty_world();
+        let rule = ContextRule::default();
+        // Far above the field (y > 10 m), moving up: nothing near but the corridor walls.
+        let straight: Vec<[f64; 2]> = (0..40).map(|i| [-2.25, 11.0 + 0.05 * i as f64]).collect();
+        let g = Geometry::measure(&empty, [-2.25, 11.0, 1.57], &straight, 1.0).unwrap();
+        assert!(g.turn < 1e-9 && g.c0 > 0.9, "{g:?}");
+        assert_eq!(rule.label(&empty, [-2.25, 11.0, 1.57], &straight), Some(Context::OpenSpace));
+        // A right-angle bend within the metre ahead is a curve unless something else holds first.
+        let bend: Vec<[f64; 2]> = (0..10)
+            .map(|i| [-2.25, 11.0 + 0.05 * i as f64])
+            .chain((0..10).map(|i| [-2.25 + 0.05 * i as f64, 11.45]))
+            .collect();
+        let g = Geometry::measure(&empty, [-2.25, 11.0, 1.57], &bend, 1.0).unwrap();
+        assert!((g.turn - std::f64::consts::FRAC_PI_2).abs() < 0.05, "{g:?}");
+    }
+
+    #[test]
+    fn clearance_and_free_distance_match_hand_computation() {
+        let empty = empty_world();
+        let w = World { obstacles: vec![appl_world::geometry::Circle { x: 1.0, y: 0.0, r: 0.25 }], ..empty };
+        assert!((clearance(&w, [0.0, 0.0]) - 0.75).abs() < 1e-12);
+        assert!((free_distance(&w, [0.0, 0.0], [1.0, 0.0], 2.0, 0.0) - 0.75).abs() < 1e-12);
+        assert_eq!(free_distance(&w, [0.0, 0.0], [-1.0, 0.0], 2.0, 0.0), 2.0);
+        assert_eq!(free_distance(&w, [1.0, 0.0], [1.0, 0.0], 2.0, 0.0), 0.0);
+        assert!((free_distance(&w, [0.0, 0.0], [1.0, 0.0], 2.0, 0.05) - 0.70).abs() < 1e-12);
+    }
+}

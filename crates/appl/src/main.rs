@@ -3,6 +3,7 @@
 mod baselines;
 mod bench;
 mod commands;
+mod compare;
 mod files;
 mod run;
 mod train;
@@ -42,6 +43,8 @@ enum Command {
     Scan(commands::ScanArgs),
     /// Draw a world (and a driven trace) as PNG or SVG.
     Render(commands::RenderArgs),
+    /// Compare a method's runs with a baseline's, world by world (Welch t-tests on traversal time).
+    Compare(compare::CompareArgs),
     /// Measure the simulator's hot paths (single-threaded, release build).
     Bench(bench::BenchArgs),
 }
@@ -64,6 +67,7 @@ fn main() {
         Some(Command::Scan(args)) => commands::scan(&args),
         Some(Command::Render(args)) => commands::render(&args),
         Some(Command::Bench(args)) => bench::run(&args),
+        Some(Command::Compare(args)) => compare::run(&args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -528,3 +528,42 @@ fn the_baselines_train_deploy_and_refuse_mismatched_or_bad_input() {
     assert!(!o.status.success() && stderr(&o).contains("td3.gama"), "{}", stderr(&o));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn compare_counts_significantly_better_worlds_and_names_bad_lines() {
+    let dir = temp_dir("compare");
+    let line = |world: &str, method: &str, success: bool, t: f64| {
+        format!(r#"{{"world":"{world}","method":"{method}","run":0,"success":{success},"time_s":{t}}}"#)
+    };
+    let fast: Vec<String> = [20.0, 21.0, 19.5, 20.5]
+        .iter()
+        .map(|&t| line("barn:1", "fast", true, t))
+        .chain([30.0, 31.0, 29.0, 30.5].iter().map(|&t| line("barn:2", "fast", true, t)))
+        .collect();
+    let slow: Vec<String> = [40.0, 41.0, 39.0, 40.5]
+        .iter()
+        .map(|&t| line("barn:1", "slow", true, t))
+        .chain(
+            // barn:2: two failures count as 100 s each.
+            [30.0, 12.0, 29.5, 30.2].iter().enumerate().map(|(i, &t)| line("barn:2", "slow", i % 2 == 0, t)),
+        )
+        .collect();
+    let (a, b) = (dir.join("a.jsonl"), dir.join("b.jsonl"));
+    std::fs::write(&a, fast.join("\n") + "\n{\"summary\":{}}\n").unwrap();
+    std::fs::write(&b, slow.join("\n")).unwrap();
+    let o = appl(&["compare", a.to_str().unwrap(), b.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(c["worlds"].as_array().unwrap().len(), 2);
+    assert_eq!(c["worlds"][0]["verdict"], "better");
+    assert_eq!(c["worlds"][1]["mean_time_b"], (30.0 + 100.0 + 29.5 + 100.0) / 4.0);
+    assert_eq!(c["better"], 0.5);
+    std::fs::write(&b, slow[..3].join("\n") + "\n{\"world\":\"barn:1\",\"success\":true}\n").unwrap();
+    let o = appl(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("b.jsonl line 4") && stderr(&o).contains("time_s"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,6 @@
+//! The statistics of the paper's simulated study: per test world, a two-sided Welch t-test on
+//! traversal times (failures count with the time limit), and the share of worlds where a method
+//! is significantly better or worse than a baseline.
+
+pub mod compare;
+pub mod stats;

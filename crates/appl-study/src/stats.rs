@@ -95,10 +95,13 @@ pub fn verdict(w: &Welch, alpha: f64) -> Verdict {
 mod tests {
     use super::*;
 
+    /// Samples a and b, then scipy's t, df and p.
+    type Case<'a> = (&'a [f64], &'a [f64], f64, f64, f64);
+
     /// Reference values from scipy.stats.ttest_ind(a, b, equal_var=False), scipy 1.17.1.
     #[test]
     fn welch_matches_scipy() {
-        let cases: [(&[f64], &[f64], f64, f64, f64); 3] = [
+        let cases: [Case; 3] = [
             (
                 &[27.1, 30.2, 25.4, 26.8, 29.9, 31.5, 24.7, 28.3],
                 &[22.0, 23.5, 21.1, 24.8, 20.9, 22.7, 23.3, 21.8, 25.0, 22.2],

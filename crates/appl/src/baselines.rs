@@ -2,7 +2,7 @@
 //! directory layout as APPLE (model.json + model.safetensors, curve.csv/png/svg).
 
 use crate::files::write_atomic;
-use crate::train::{TrainArgs, budget, load_hyper, load_library, new_card, progress_bar, thread_count};
+use crate::train::{Saver, TrainArgs, budget, load_hyper, load_library, new_card, progress_bar, thread_count};
 use anyhow::{Context, Result, bail};
 use appl_learn::appli_train::{AppliEpoch, AppliHyper, collect_contexts, fit_classifier};
 use appl_learn::applr::{ApplrHyper, ApplrRound, ApplrSpec, train_applr as applr_loop};
@@ -325,12 +325,11 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
         Vec::new()
     };
     let title = format!("applr on {} (seed {})", card.worlds, card.seed);
-    let every = args.checkpoint_every.unwrap_or((budget / 10).max(1000));
     let bar = progress_bar(args.quiet, budget, "steps");
     bar.set_position(progress.feedback);
     let start = Instant::now();
     let wall_before = card.wall_s;
-    let mut last_saved = progress.feedback;
+    let mut saver = Saver::new(args, &card_file, &card, budget, progress.feedback);
     let mut save_error = None;
     let progress = applr_loop(&spec, &mut agent, progress, &mut |r, agent| {
         let wall = wall_before + start.elapsed().as_secs_f64();
@@ -344,20 +343,16 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
             r.q_mean,
             100.0 * r.success_rate
         ));
-        if r.progress.feedback - last_saved >= every || r.progress.feedback >= budget {
-            last_saved = r.progress.feedback;
-            let mut c = card.clone();
-            c.progress = r.progress.clone();
-            c.wall_s = wall;
-            let saved = checkpoint::save(&card_file, &c, &agent.vars)
-                .map_err(anyhow::Error::from)
-                .and_then(|()| write_curve(&out, APPLR_HEADER, &rows, &applr_chart(&title, &rows)));
-            if let Err(e) = saved {
+        let saved = saver.save_if_due(&r.progress, wall, &agent.vars, || {
+            write_curve(&out, APPLR_HEADER, &rows, &applr_chart(&title, &rows))
+        });
+        saved.map_or_else(
+            |e| {
                 save_error = Some(e);
-                return ControlFlow::Break(());
-            }
-        }
-        ControlFlow::Continue(())
+                ControlFlow::Break(())
+            },
+            |()| ControlFlow::Continue(()),
+        )
     })?;
     bar.finish();
     if let Some(e) = save_error {

@@ -199,6 +199,42 @@ pub fn model_name(method: Method, levels: Levels) -> String {
     format!("{method}-l{levels}")
 }
 
+/// Writes the checkpoint (and whatever goes with it) every `--checkpoint-every` units of
+/// progress (default: a tenth of the budget) and when the budget is reached.
+pub struct Saver {
+    card_file: PathBuf,
+    card: ModelCard,
+    every: u64,
+    budget: u64,
+    last_saved: u64,
+}
+
+impl Saver {
+    pub fn new(args: &TrainArgs, card_file: &Path, card: &ModelCard, budget: u64, done: u64) -> Saver {
+        let every = args.checkpoint_every.unwrap_or((budget / 10).max(1000));
+        Saver { card_file: card_file.to_path_buf(), card: card.clone(), every, budget, last_saved: done }
+    }
+
+    /// Saves `vars` with the card's counters set to `progress` if a save is due, then runs `also`.
+    pub fn save_if_due(
+        &mut self,
+        progress: &Progress,
+        wall_s: f64,
+        vars: &appl_learn::nets::Vars,
+        also: impl FnOnce() -> Result<()>,
+    ) -> Result<()> {
+        if progress.feedback - self.last_saved < self.every && progress.feedback < self.budget {
+            return Ok(());
+        }
+        self.last_saved = progress.feedback;
+        let mut c = self.card.clone();
+        c.progress = progress.clone();
+        c.wall_s = wall_s;
+        checkpoint::save(&self.card_file, &c, vars)?;
+        also()
+    }
+}
+
 /// `--threads` or all cores.
 pub fn thread_count(args: &TrainArgs) -> Result<usize> {
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -315,12 +351,11 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     } else {
         Vec::new()
     };
-    let every = args.checkpoint_every.unwrap_or((budget / 10).max(1000));
     let bar = progress_bar(args.quiet, budget, "feedback");
     bar.set_position(progress.feedback);
     let start = Instant::now();
     let wall_before = card.wall_s;
-    let mut last_saved = progress.feedback;
+    let mut saver = Saver::new(args, &card_file, &card, budget, progress.feedback);
     let mut save_error = None;
     let mut observer = |s: &RoundStats, learner: &Learner| -> ControlFlow<()> {
         let wall = wall_before + start.elapsed().as_secs_f64();
@@ -336,21 +371,17 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             s.loss,
             100.0 * s.success_rate
         ));
-        if s.progress.feedback - last_saved >= every || s.progress.feedback >= budget {
-            last_saved = s.progress.feedback;
-            let mut c = card.clone();
-            c.progress = s.progress.clone();
-            c.wall_s = wall;
-            let saved = checkpoint::save(&card_file, &c, learner.vars())
-                .map_err(anyhow::Error::from)
-                .and_then(|()| write_atomic(&curve_file, format!("{CURVE_HEADER}\n{}\n", rows.join("\n")).as_bytes()))
-                .and_then(|()| plot_curve(&out, &title, &rows, method));
-            if let Err(e) = saved {
+        let saved = saver.save_if_due(&s.progress, wall, learner.vars(), || {
+            write_atomic(&curve_file, format!("{CURVE_HEADER}\n{}\n", rows.join("\n")).as_bytes())?;
+            plot_curve(&out, &title, &rows, method)
+        });
+        saved.map_or_else(
+            |e| {
                 save_error = Some(e);
-                return ControlFlow::Break(());
-            }
-        }
-        ControlFlow::Continue(())
+                ControlFlow::Break(())
+            },
+            |()| ControlFlow::Continue(()),
+        )
     };
     let progress = train_loop(&spec, &mut learner, progress, &mut observer)?;
     bar.finish();

@@ -502,30 +502,12 @@ fn the_baselines_train_deploy_and_refuse_mismatched_or_bad_input() {
     let o = appl(&["run", "--world", "barn:0", "--policy", applr.to_str().unwrap()]);
     assert!(!o.status.success() && stderr(&o).contains("hyper (for appli)"), "{}", stderr(&o));
     // Bad hyperparameters name the nested field.
-    std::fs::write(&hyper, "[td3]\ngamma = 1.5\n").unwrap();
-    let o = appl(&[
-        "train",
-        "--method",
-        "applr",
-        "--hyper",
-        hyper.to_str().unwrap(),
-        "--out",
-        dir.join("x").to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(!o.status.success() && stderr(&o).contains("td3.gamma"), "{}", stderr(&o));
-    std::fs::write(&hyper, "[td3]\ngama = 0.9\n").unwrap();
-    let o = appl(&[
-        "train",
-        "--method",
-        "applr",
-        "--hyper",
-        hyper.to_str().unwrap(),
-        "--out",
-        dir.join("x").to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(!o.status.success() && stderr(&o).contains("td3.gama"), "{}", stderr(&o));
+    for (text, needle) in [("[td3]\ngamma = 1.5\n", "td3.gamma"), ("[td3]\ngama = 0.9\n", "td3.gama")] {
+        std::fs::write(&hyper, text).unwrap();
+        let (h, x) = (hyper.to_str().unwrap(), dir.join("x"));
+        let o = appl(&["train", "--method", "applr", "--hyper", h, "--out", x.to_str().unwrap(), "--quiet"]);
+        assert!(!o.status.success() && stderr(&o).contains(needle), "{needle}: {}", stderr(&o));
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -330,7 +330,6 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
     let start = Instant::now();
     let wall_before = card.wall_s;
     let mut saver = Saver::new(args, &card_file, &card, budget, progress.feedback);
-    let mut save_error = None;
     let progress = applr_loop(&spec, &mut agent, progress, &mut |r, agent| {
         let wall = wall_before + start.elapsed().as_secs_f64();
         rows.push(applr_row(r, wall));
@@ -343,21 +342,12 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
             r.q_mean,
             100.0 * r.success_rate
         ));
-        let saved = saver.save_if_due(&r.progress, wall, &agent.vars, || {
+        saver.save_if_due(&r.progress, wall, &agent.vars, || {
             write_curve(&out, APPLR_HEADER, &rows, &applr_chart(&title, &rows))
-        });
-        saved.map_or_else(
-            |e| {
-                save_error = Some(e);
-                ControlFlow::Break(())
-            },
-            |()| ControlFlow::Continue(()),
-        )
+        })
     })?;
     bar.finish();
-    if let Some(e) = save_error {
-        return Err(e.context("saving the checkpoint"));
-    }
+    saver.finish()?;
     let wall = start.elapsed().as_secs_f64();
     println!(
         "applr: {} environment steps, {} episodes ({:.1}% success), {} updates in {:.1} s ({:.1} steps/s); model in {}",

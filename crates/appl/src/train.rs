@@ -207,31 +207,44 @@ pub struct Saver {
     every: u64,
     budget: u64,
     last_saved: u64,
+    /// The first failed save; training stops there.
+    error: Option<anyhow::Error>,
 }
 
 impl Saver {
     pub fn new(args: &TrainArgs, card_file: &Path, card: &ModelCard, budget: u64, done: u64) -> Saver {
         let every = args.checkpoint_every.unwrap_or((budget / 10).max(1000));
-        Saver { card_file: card_file.to_path_buf(), card: card.clone(), every, budget, last_saved: done }
+        Saver { card_file: card_file.to_path_buf(), card: card.clone(), every, budget, last_saved: done, error: None }
     }
 
-    /// Saves `vars` with the card's counters set to `progress` if a save is due, then runs `also`.
+    /// Saves `vars` with the card's counters set to `progress` if a save is due, then runs
+    /// `also`; a failure is kept for [`Saver::finish`] and stops training.
     pub fn save_if_due(
         &mut self,
         progress: &Progress,
         wall_s: f64,
         vars: &appl_learn::nets::Vars,
         also: impl FnOnce() -> Result<()>,
-    ) -> Result<()> {
+    ) -> ControlFlow<()> {
         if progress.feedback - self.last_saved < self.every && progress.feedback < self.budget {
-            return Ok(());
+            return ControlFlow::Continue(());
         }
         self.last_saved = progress.feedback;
         let mut c = self.card.clone();
         c.progress = progress.clone();
         c.wall_s = wall_s;
-        checkpoint::save(&self.card_file, &c, vars)?;
-        also()
+        match checkpoint::save(&self.card_file, &c, vars).map_err(anyhow::Error::from).and_then(|()| also()) {
+            Ok(()) => ControlFlow::Continue(()),
+            Err(e) => {
+                self.error = Some(e);
+                ControlFlow::Break(())
+            }
+        }
+    }
+
+    /// The save error that stopped training, if any.
+    pub fn finish(self) -> Result<()> {
+        self.error.map_or(Ok(()), |e| Err(e.context("saving the checkpoint")))
     }
 }
 
@@ -356,7 +369,6 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     let start = Instant::now();
     let wall_before = card.wall_s;
     let mut saver = Saver::new(args, &card_file, &card, budget, progress.feedback);
-    let mut save_error = None;
     let mut observer = |s: &RoundStats, learner: &Learner| -> ControlFlow<()> {
         let wall = wall_before + start.elapsed().as_secs_f64();
         rows.push(curve_row(s, wall));
@@ -371,23 +383,14 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             s.loss,
             100.0 * s.success_rate
         ));
-        let saved = saver.save_if_due(&s.progress, wall, learner.vars(), || {
+        saver.save_if_due(&s.progress, wall, learner.vars(), || {
             write_atomic(&curve_file, format!("{CURVE_HEADER}\n{}\n", rows.join("\n")).as_bytes())?;
             plot_curve(&out, &title, &rows, method)
-        });
-        saved.map_or_else(
-            |e| {
-                save_error = Some(e);
-                ControlFlow::Break(())
-            },
-            |()| ControlFlow::Continue(()),
-        )
+        })
     };
     let progress = train_loop(&spec, &mut learner, progress, &mut observer)?;
     bar.finish();
-    if let Some(e) = save_error {
-        return Err(e.context("saving the checkpoint"));
-    }
+    saver.finish()?;
     let wall = start.elapsed().as_secs_f64();
     println!(
         "{}: {} feedback signals, {} episodes ({:.1}% success), {} updates in {:.1} s ({:.1} feedback/s); model in {}",

@@ -344,12 +344,11 @@ pub struct AppliPolicy {
     /// Library index per class, and the default set's index.
     pub class_sets: Vec<usize>,
     pub default_set: usize,
-    pub fov: f32,
 }
 
 impl AppliPolicy {
     pub fn new(classifier: Classifier, threshold: f32, class_sets: Vec<usize>, default_set: usize) -> AppliPolicy {
-        AppliPolicy { classifier: std::sync::Arc::new(classifier), threshold, class_sets, default_set, fov: 4.71238 }
+        AppliPolicy { classifier: std::sync::Arc::new(classifier), threshold, class_sets, default_set }
     }
 
     /// The evidence for a raw scan.

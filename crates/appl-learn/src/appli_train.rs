@@ -299,7 +299,8 @@ pub fn fit_classifier(
     }
     let mut rng: Xoshiro256PlusPlus = stream(seed, &[label("appli-fit")]);
     let clip = hyper.classifier.range_clip_m;
-    let fov = 4.71238f32;
+    let laser = appl_sim::LaserConfig::default();
+    let fov = (laser.max_angle - laser.min_angle) as f32;
     let mut order: Vec<usize> = (0..train.len()).collect();
     let mut epochs = Vec::new();
     for epoch in 1..=hyper.epochs {

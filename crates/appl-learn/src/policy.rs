@@ -32,13 +32,6 @@ pub enum Method {
     Applr,
 }
 
-impl Method {
-    /// Whether this is one of the APPLE learners (trained from evaluative feedback).
-    pub fn is_apple(self) -> bool {
-        matches!(self, Method::Discrete | Method::Continuous)
-    }
-}
-
 impl fmt::Display for Method {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {

@@ -1,6 +1,7 @@
 //! `appl train --method appli|applr`: the paper's learned baselines, with the same output
 //! directory layout as APPLE (model.json + model.safetensors, curve.csv/png/svg).
 
+use crate::curve::{column, smooth};
 use crate::files::write_atomic;
 use crate::train::{Saver, TrainArgs, budget, load_hyper, load_library, new_card, progress_bar, thread_count};
 use anyhow::{Context, Result, bail};
@@ -23,35 +24,6 @@ fn nav_config(args: &TrainArgs) -> Result<NavConfig> {
         Some(p) => crate::run::load_nav_config(p),
         None => Ok(NavConfig::default()),
     }
-}
-
-fn write_curve(dir: &Path, header: &str, rows: &[String], chart: &Chart) -> Result<()> {
-    write_atomic(&dir.join("curve.csv"), format!("{header}\n{}\n", rows.join("\n")).as_bytes())?;
-    for ext in ["png", "svg"] {
-        let path = dir.join(format!("curve.{ext}"));
-        crate::files::with_atomic(&path, |tmp| appl_render::chart_to_file(chart, tmp).map_err(Into::into))?;
-    }
-    Ok(())
-}
-
-fn column(rows: &[String], x: usize, y: usize) -> Vec<(f64, f64)> {
-    rows.iter()
-        .map(|r| {
-            let v: Vec<f64> = r.split(',').map(|t| t.parse().unwrap_or(f64::NAN)).collect();
-            (v[x], v[y])
-        })
-        .collect()
-}
-
-/// Moving mean over a window of a fifteenth of the points (noisy per-round values).
-fn smooth(pts: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
-    let w = (pts.len() / 15).max(1);
-    (0..pts.len())
-        .map(|i| {
-            let vals: Vec<f64> = pts[i.saturating_sub(w)..=i].iter().map(|p| p.1).filter(|v| v.is_finite()).collect();
-            (pts[i].0, if vals.is_empty() { f64::NAN } else { vals.iter().sum::<f64>() / vals.len() as f64 })
-        })
-        .collect()
 }
 
 /// A finished model in `dir`, if there is one for `method` with at least `budget`.
@@ -204,7 +176,7 @@ pub fn train_appli(args: &TrainArgs) -> Result<()> {
             },
         ],
     };
-    write_curve(&out, APPLI_HEADER, &rows, &chart)?;
+    crate::curve::write(&out, APPLI_HEADER, &rows, &chart)?;
     println!(
         "appli: {} context scans from {} episodes (per class {:?}) in {:.1} s; {} epochs: train accuracy {:.1}%, held-out {:.1}% on {} scans ({:.1}% confident ≥ {}, {:.1}% right when confident); model in {}",
         samples.len(),
@@ -343,7 +315,7 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
             100.0 * r.success_rate
         ));
         saver.save_if_due(&r.progress, wall, &agent.vars, || {
-            write_curve(&out, APPLR_HEADER, &rows, &applr_chart(&title, &rows))
+            crate::curve::write(&out, APPLR_HEADER, &rows, &applr_chart(&title, &rows))
         })
     })?;
     bar.finish();

@@ -4,6 +4,7 @@ mod baselines;
 mod bench;
 mod commands;
 mod compare;
+mod curve;
 mod files;
 mod run;
 mod train;

@@ -2,7 +2,6 @@
 //! learning curve (CSV + PNG) and checkpoints in the output directory. The baselines APPLI and
 //! APPLR train through the same command (`crate::baselines`).
 
-use crate::files::write_atomic;
 use anyhow::{Context, Result, bail};
 use appl_learn::checkpoint::{self, MethodHyper, Model, ModelCard, current_ranges};
 use appl_learn::feedback::Levels;
@@ -153,27 +152,16 @@ fn curve_row(s: &RoundStats, wall_s: f64) -> String {
     )
 }
 
-fn plot_curve(dir: &Path, title: &str, rows: &[String], method: Method) -> Result<()> {
-    let cols: Vec<Vec<f64>> =
-        rows.iter().map(|r| r.split(',').map(|v| v.parse::<f64>().unwrap_or(f64::NAN)).collect()).collect();
-    let col = |i: usize| -> Vec<(f64, f64)> { cols.iter().map(|c| (c[0], c[i])).collect() };
-    // Smooth the noisy per-round means over a window of rounds.
-    let smooth = |pts: Vec<(f64, f64)>| -> Vec<(f64, f64)> {
-        let w = (pts.len() / 15).max(1);
-        (0..pts.len())
-            .map(|i| {
-                let lo = i.saturating_sub(w);
-                let vals: Vec<f64> = pts[lo..=i].iter().map(|p| p.1).filter(|v| v.is_finite()).collect();
-                (pts[i].0, if vals.is_empty() { f64::NAN } else { vals.iter().sum::<f64>() / vals.len() as f64 })
-            })
-            .collect()
-    };
+/// The APPLE learning curve's chart.
+fn curve_chart(title: &str, rows: &[String], method: Method) -> appl_render::Chart {
+    use crate::curve::{column, smooth};
     use appl_render::{Chart, Panel};
+    let col = |i: usize| column(rows, 0, i);
     let explore = match method {
         Method::Discrete => Panel { y_label: "ε".into(), series: vec![("ε".into(), col(5))] },
         _ => Panel { y_label: "α (temperature)".into(), series: vec![("α".into(), col(6))] },
     };
-    let chart = Chart {
+    Chart {
         title: title.into(),
         x_label: "feedback signals".into(),
         columns: 2,
@@ -186,12 +174,7 @@ fn plot_curve(dir: &Path, title: &str, rows: &[String], method: Method) -> Resul
             Panel { y_label: "episode success rate".into(), series: vec![("smoothed".into(), smooth(col(11)))] },
             explore,
         ],
-    };
-    for ext in ["png", "svg"] {
-        let path = dir.join(format!("curve.{ext}"));
-        crate::files::with_atomic(&path, |tmp| appl_render::chart_to_file(&chart, tmp).map_err(Into::into))?;
     }
-    Ok(())
 }
 
 /// The model's display name: `apple-disc-l3`, `apple-cont-linf`.
@@ -336,7 +319,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             .map(|t| t.lines().skip(1).map(String::from).collect())
             .unwrap_or_default();
         if !rows.is_empty() {
-            plot_curve(&out, &title, &rows, method)?;
+            crate::curve::draw(&out, &curve_chart(&title, &rows, method))?;
         }
         println!(
             "{} already has {} feedback signals (≥ --feedback {}); learning curve redrawn, nothing to train",
@@ -384,8 +367,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             100.0 * s.success_rate
         ));
         saver.save_if_due(&s.progress, wall, learner.vars(), || {
-            write_atomic(&curve_file, format!("{CURVE_HEADER}\n{}\n", rows.join("\n")).as_bytes())?;
-            plot_curve(&out, &title, &rows, method)
+            crate::curve::write(&out, CURVE_HEADER, &rows, &curve_chart(&title, &rows, method))
         })
     };
     let progress = train_loop(&spec, &mut learner, progress, &mut observer)?;

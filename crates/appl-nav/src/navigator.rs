@@ -207,6 +207,11 @@ impl Drive {
         }
     }
 
+    /// The latest observation of the simulator (pose, velocity, scan).
+    pub fn latest(&self) -> &Observation {
+        &self.obs
+    }
+
     /// Controller periods simulated so far.
     pub fn ticks(&self) -> u64 {
         self.ticks

@@ -7,6 +7,7 @@ mod compare;
 mod curve;
 mod files;
 mod run;
+mod teach;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -31,6 +32,9 @@ enum Command {
     /// Train a parameter policy on the BARN training worlds: APPLE from (simulated) evaluative
     /// feedback, or the baselines APPLI and APPLR.
     Train(train::TrainArgs),
+    /// Teach the planner live in the browser: watch the Jackal, press for "bad job" (or "good
+    /// job"); APPLE learns online, then deploys against Default.
+    Teach(teach::TeachArgs),
     /// List the 8 APPLE parameters (ROS names, units, ranges, what each trades off) and the library θ1…θ7.
     Params {
         /// Print JSON.
@@ -63,6 +67,7 @@ fn main() {
         Some(Command::Simulate(args)) => commands::simulate(&args),
         Some(Command::Run(args)) => run::run(&args),
         Some(Command::Train(args)) => train::train(&args),
+        Some(Command::Teach(args)) => teach::teach(&args),
         Some(Command::Worlds(cmd)) => commands::worlds(cmd),
         Some(Command::Params { json }) => commands::params(json),
         Some(Command::Scan(args)) => commands::scan(&args),

@@ -1,0 +1,318 @@
+// appl teach: the page. Draws the live frames the server streams, turns key / button / gamepad
+// presses into feedback for the tick on screen, and tells the server whether anyone is watching.
+"use strict";
+
+const PALETTE = ["#7f7f7f", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#d62728"];
+const HEARTBEAT_MS = 250;
+const TIMELINE_WINDOWS = 240;
+
+const $ = (id) => document.getElementById(id);
+const app = {
+  ws: null, seq: 0, role: null, info: null, prev: null, cur: null, state: "ready", reason: null, mode: "negative-only",
+  speed: 1, trail: [], trailTrial: -1, timeline: [], acks: [], errors: [], labels: [], trials: [], deploys: [],
+  gamepad: { index: null, state: "none", pressed: {} },
+};
+window.applTeach = app; // for the end-to-end test and the curious
+
+function colour(set) { return set === null || set === undefined ? "#444" : PALETTE[set % PALETTE.length]; }
+
+// ---------------------------------------------------------------- connection
+function connect() {
+  const ws = new WebSocket(`ws://${location.host}/ws`);
+  app.ws = ws;
+  ws.onopen = () => { $("conn").textContent = "live"; $("conn").className = "badge ok"; app.seq = 0; sendAttention(); };
+  ws.onclose = () => {
+    $("conn").textContent = "offline — reconnecting"; $("conn").className = "badge warn";
+    setTimeout(connect, 1000);
+  };
+  ws.onmessage = (e) => handle(JSON.parse(e.data));
+}
+
+function send(msg) {
+  if (!app.ws || app.ws.readyState !== WebSocket.OPEN) return false;
+  msg.seq = ++app.seq;
+  app.ws.send(JSON.stringify(msg));
+  return true;
+}
+
+function handle(m) {
+  switch (m.type) {
+    case "hello": return hello(m);
+    case "frame": return frame(m);
+    case "state": return stateMsg(m);
+    case "ack": return ack(m);
+    case "label": return label(m);
+    case "trial": app.trials.push(m); return renderTrials();
+    case "deploy": app.deploys.push(m); return renderDeploy();
+    case "saved": return toast(`model saved: ${m.path}`);
+    case "error": app.errors.push(m); return toast(m.message, true);
+  }
+}
+
+function hello(m) {
+  app.role = m.role;
+  app.info = m.session;
+  app.trials = m.session.trials.slice();
+  app.deploys = m.session.deploys.slice();
+  $("world").textContent = `${m.session.world} · ${m.session.method} · exploration ${Math.round(100 * m.session.explore_rate)}% · log ${m.session.log}`;
+  $("role").textContent = m.role === "teacher" ? "you are teaching" : "read-only";
+  $("role").className = "badge " + (m.role === "teacher" ? "ok" : "warn");
+  document.body.classList.toggle("viewer", m.role !== "teacher");
+  $("banner").hidden = !m.message;
+  $("banner").textContent = m.message || "";
+  $("mode").value = m.session.mode;
+  renderTrials(); renderDeploy();
+  resize();
+}
+
+function frame(f) {
+  f.at = performance.now();
+  app.prev = app.cur && app.cur.trial === f.trial && app.cur.state === f.state ? app.cur : f;
+  app.cur = f;
+  if (f.trial !== app.trailTrial || f.time < (app.trail.length ? app.trail[app.trail.length - 1].t : 0) || f.state.startsWith("deploy") !== app.trailDeploy) {
+    app.trail = []; app.trailTrial = f.trial; app.trailDeploy = f.state.startsWith("deploy");
+  }
+  const last = app.trail[app.trail.length - 1];
+  if (!last || Math.hypot(last.x - f.pose[0], last.y - f.pose[1]) > 0.02) app.trail.push({ x: f.pose[0], y: f.pose[1], t: f.time, c: colour(f.set) });
+  renderPanel(f);
+}
+
+function stateMsg(m) {
+  app.state = m.state; app.reason = m.reason; app.mode = m.mode; app.speed = m.speed;
+  $("mode").value = m.mode;
+  $("speed").value = String(m.speed);
+  $("good").hidden = m.mode !== "explicit";
+  const names = { ready: "ready", teaching: "teaching", paused: "paused", between_trials: "between trials", deploy_learned: "deploying: learned policy", deploy_default: "deploying: Default DWA" };
+  $("state").textContent = (names[m.state] || m.state) + (m.reason ? ` — ${m.reason}` : "");
+  renderOverlay();
+}
+
+function ack(m) {
+  app.acks.push(m);
+  toast(`${m.value} recorded for tick ${m.tick} (½ s window ${m.window})${m.counted ? "" : " — not counted: that window was cut by a pause"}`);
+}
+
+function label(l) {
+  app.labels.push(l);
+  app.timeline.push(l);
+  if (app.timeline.length > TIMELINE_WINDOWS) app.timeline.shift();
+  drawTimeline();
+}
+
+// ---------------------------------------------------------------- feedback input
+function feedback(value, source) {
+  if (app.role !== "teacher" || !app.cur) return;
+  if (app.state !== "teaching") return toast("feedback is taken while a trial is taught", true);
+  if (app.mode === "negative-only" && value === "good") return toast("negative-only mode: silence already means good", true);
+  send({ type: "feedback", tick: app.cur.tick, value, source });
+  const b = $(value);
+  b.classList.add("flash");
+  setTimeout(() => b.classList.remove("flash"), 180);
+}
+
+function control(action) { if (app.role === "teacher") send({ type: "control", action }); }
+
+document.addEventListener("keydown", (e) => {
+  if (e.repeat || e.ctrlKey || e.metaKey || e.altKey) return;
+  const k = e.key.toLowerCase();
+  const act = {
+    b: () => feedback("bad", "key"), g: () => feedback("good", "key"),
+    " ": () => control(app.state === "teaching" || app.state.startsWith("deploy") ? "pause" : "start"),
+    n: () => control("next_trial"), d: () => control("deploy"), s: () => control("save"),
+    "+": () => stepSpeed(1), "=": () => stepSpeed(1), "-": () => stepSpeed(-1),
+  }[k];
+  if (act) { e.preventDefault(); act(); }
+});
+
+function stepSpeed(d) {
+  const opts = [0.25, 0.5, 1, 2, 4];
+  const i = Math.max(0, Math.min(opts.length - 1, opts.indexOf(app.speed) + d));
+  send({ type: "speed", value: opts[i] });
+}
+
+$("good").onclick = () => feedback("good", "button");
+$("bad").onclick = () => feedback("bad", "button");
+$("start").onclick = () => control("start");
+$("pause").onclick = () => control("pause");
+$("next").onclick = () => control("next_trial");
+$("save").onclick = () => control("save");
+$("deploy").onclick = () => control("deploy");
+$("speed").onchange = (e) => send({ type: "speed", value: Number(e.target.value) });
+$("mode").onchange = (e) => send({ type: "mode", value: e.target.value });
+
+// Gamepad (standard / Xbox layout): A = buttons[0] = good, B = buttons[1] = bad.
+function pollGamepad() {
+  const pads = navigator.getGamepads ? navigator.getGamepads() : [];
+  for (const pad of pads) {
+    if (!pad) continue;
+    for (const [i, value] of [[0, "good"], [1, "bad"]]) {
+      const down = !!(pad.buttons[i] && pad.buttons[i].pressed);
+      const key = `${pad.index}:${i}`;
+      if (down && !app.gamepad.pressed[key]) {
+        if (app.gamepad.index !== pad.index) { app.gamepad.index = pad.index; app.gamepad.state = "connected"; sendAttention(); }
+        feedback(value, "gamepad");
+      }
+      app.gamepad.pressed[key] = down;
+    }
+  }
+}
+window.addEventListener("gamepadconnected", (e) => {
+  if (app.gamepad.index === null || app.gamepad.index === e.gamepad.index) { app.gamepad.index = e.gamepad.index; app.gamepad.state = "connected"; }
+  toast(`gamepad connected: ${e.gamepad.id} (A = good, B = bad)`);
+  sendAttention();
+});
+window.addEventListener("gamepaddisconnected", (e) => {
+  if (e.gamepad.index === app.gamepad.index) { app.gamepad.state = "disconnected"; toast("the gamepad disconnected — paused", true); sendAttention(); }
+});
+
+// Attention: the heartbeat, sent often and at once on any change.
+function sendAttention() {
+  send({ type: "attention", visible: document.visibilityState === "visible", focused: document.hasFocus(), gamepad: app.gamepad.state });
+}
+document.addEventListener("visibilitychange", sendAttention);
+window.addEventListener("focus", sendAttention);
+window.addEventListener("blur", sendAttention);
+setInterval(sendAttention, HEARTBEAT_MS);
+
+// ---------------------------------------------------------------- panels
+function toast(text, err) {
+  const t = $("toast");
+  t.textContent = text; t.className = err ? "err" : "";
+  clearTimeout(t.timer);
+  t.timer = setTimeout(() => { t.textContent = ""; }, 4000);
+}
+
+function fmt(v, d = 2) { return v === null || v === undefined || Number.isNaN(v) ? "—" : Number(v).toFixed(d); }
+
+function renderPanel(f) {
+  const info = app.info; if (!info) return;
+  $("set-name").innerHTML = `<span class="swatch" style="background:${colour(f.set)}"></span>${f.set_name}`;
+  $("explore").textContent = f.exploring ? "exploring (random pick)" : (f.state === "teaching" ? "policy's pick" : "");
+  $("explore").className = "badge" + (f.exploring ? " on" : "");
+  $("theta").innerHTML = info.params.map((p, i) => `<tr><td>${p}</td><td class="num">${fmt(f.theta[i], Number.isInteger(f.theta[i]) ? 0 : 2)}</td></tr>`).join("");
+  $("predictions").innerHTML = info.library.map((s, i) => {
+    const p = f.predictions[i];
+    return `<div class="pred ${f.set === i ? "active" : ""}"><span class="name"><span class="swatch" style="background:${colour(i)}"></span>${s.name}</span>` +
+      `<span class="bar"><div style="width:${Number.isNaN(p) || p === null ? 0 : 100 * p}%;background:${colour(i)}"></div></span><span>${fmt(p)}</span></div>`;
+  }).join("");
+  $("learned").textContent = `${f.samples} labels (${f.good} good, ${f.bad} bad) · ${f.updates} updates · loss ${fmt(f.loss, 3)}`;
+  const l = f.last_label;
+  $("last-label").textContent = l ? `last bad label (window ${l.window}, ${l.set_name}): P(good) was ${fmt(l.predicted_then)}, now ${fmt(l.predicted_now)}` : "";
+  if (app.state !== f.state) { app.state = f.state; app.reason = f.reason; renderOverlay(); }
+}
+
+function renderTrials() {
+  $("trials").querySelector("tbody").innerHTML = app.trials.map((t) =>
+    `<tr><td>${t.trial}</td><td>${t.outcome}</td><td class="num">${fmt(t.time_s, 1)} s</td><td class="num">${t.good}</td><td class="num">${t.bad}</td></tr>`).join("");
+}
+
+function renderDeploy() {
+  const d = app.deploys[app.deploys.length - 1];
+  $("deploy-result").innerHTML = d ? `<h2>Deploy (same world and seed, after ${d.samples} labels)</h2><div class="compare">` +
+    `<div><div>learned policy</div><div class="t">${fmt(d.learned.time_s, 1)} s</div><div class="muted">${d.learned.outcome}</div></div>` +
+    `<div><div>Default DWA</div><div class="t">${fmt(d.default.time_s, 1)} s</div><div class="muted">${d.default.outcome}</div></div></div>` : "";
+  renderOverlay();
+}
+
+function renderOverlay() {
+  const o = $("overlay");
+  let title = "", text = "";
+  const lastTrial = app.trials[app.trials.length - 1];
+  if (app.state === "ready") { title = "Ready"; text = "Press Start (Space) to begin trial 1, then press Bad (B) whenever the robot drives badly."; }
+  else if (app.state === "paused") { title = "Paused"; text = (app.reason || "") + " — press Start (Space) to go on."; }
+  else if (app.state === "between_trials") {
+    const d = app.deploys[app.deploys.length - 1];
+    title = lastTrial ? `Trial ${lastTrial.trial}: ${lastTrial.outcome} in ${fmt(lastTrial.time_s, 1)} s` : "Done";
+    if (d && !lastTrial) title = "Deployed";
+    text = "Start (Space) the next trial, or Deploy (D) to compare the learned policy with Default.";
+  }
+  o.hidden = !title;
+  $("overlay-title").textContent = title;
+  $("overlay-text").textContent = text;
+}
+
+// ---------------------------------------------------------------- drawing
+const canvas = $("canvas"), ctx = canvas.getContext("2d");
+const tl = $("timeline"), tctx = tl.getContext("2d");
+let view = { s: 1, ox: 0, oy: 0 };
+
+function resize() {
+  const dpr = window.devicePixelRatio || 1;
+  for (const c of [canvas, tl]) { c.width = c.clientWidth * dpr; c.height = c.clientHeight * dpr; }
+  if (app.info) {
+    const [x0, y0, x1, y1] = app.info.bounds;
+    const s = Math.min(canvas.width / (x1 - x0), canvas.height / (y1 - y0));
+    view = { s, ox: (canvas.width - s * (x1 - x0)) / 2 - s * x0, oy: (canvas.height + s * (y1 - y0)) / 2 + s * y0 };
+  }
+  drawTimeline();
+}
+window.addEventListener("resize", resize);
+
+const X = (x) => view.ox + view.s * x;
+const Y = (y) => view.oy - view.s * y;
+
+function pose() {
+  const a = app.prev, b = app.cur;
+  if (!b) return null;
+  if (!a || a === b) return b.pose;
+  const span = Math.max(1, b.at - a.at);
+  const u = Math.min(1, (performance.now() - b.at) / span);
+  let dy = b.pose[2] - a.pose[2];
+  dy = Math.atan2(Math.sin(dy), Math.cos(dy));
+  return [a.pose[0] + u * (b.pose[0] - a.pose[0]), a.pose[1] + u * (b.pose[1] - a.pose[1]), a.pose[2] + u * dy];
+}
+
+function draw() {
+  pollGamepad();
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  const info = app.info, f = app.cur;
+  if (info) {
+    ctx.fillStyle = "#3b3b3b";
+    for (const [x, y, r] of info.obstacles) { ctx.beginPath(); ctx.arc(X(x), Y(y), Math.max(1, r * view.s), 0, 2 * Math.PI); ctx.fill(); }
+    ctx.strokeStyle = "#2ca02c"; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.arc(X(info.goal[0]), Y(info.goal[1]), info.success_radius * view.s, 0, 2 * Math.PI); ctx.stroke();
+    ctx.fillStyle = "#2ca02c"; ctx.font = `${12 * (window.devicePixelRatio || 1)}px system-ui`; ctx.fillText("goal", X(info.goal[0]) + 6, Y(info.goal[1]) - 6);
+  }
+  if (f && info) {
+    ctx.lineWidth = 4 * (window.devicePixelRatio || 1) * 0.6;
+    for (let i = 1; i < app.trail.length; i++) {
+      const p = app.trail[i - 1], q = app.trail[i];
+      ctx.strokeStyle = q.c; ctx.beginPath(); ctx.moveTo(X(p.x), Y(p.y)); ctx.lineTo(X(q.x), Y(q.y)); ctx.stroke();
+    }
+    if (f.plan.length > 1) {
+      ctx.strokeStyle = "rgba(31,119,180,.8)"; ctx.lineWidth = 2; ctx.setLineDash([6, 4]); ctx.beginPath();
+      f.plan.forEach(([x, y], i) => (i ? ctx.lineTo(X(x), Y(y)) : ctx.moveTo(X(x), Y(y))));
+      ctx.stroke(); ctx.setLineDash([]);
+    }
+    ctx.fillStyle = "#d62728";
+    for (const [x, y] of f.laser) ctx.fillRect(X(x) - 1.5, Y(y) - 1.5, 3, 3);
+    const p = pose();
+    ctx.save(); ctx.translate(X(p[0]), Y(p[1])); ctx.rotate(-p[2]);
+    ctx.fillStyle = colour(f.set); ctx.strokeStyle = "#111"; ctx.lineWidth = 1;
+    for (const [cx, cy, hx, hy] of info.footprint) {
+      ctx.fillRect((cx - hx) * view.s, -(cy + hy) * view.s, 2 * hx * view.s, 2 * hy * view.s);
+      ctx.strokeRect((cx - hx) * view.s, -(cy + hy) * view.s, 2 * hx * view.s, 2 * hy * view.s);
+    }
+    ctx.strokeStyle = "#fff"; ctx.lineWidth = 2; ctx.beginPath(); ctx.moveTo(0, 0); ctx.lineTo(0.3 * view.s, 0); ctx.stroke();
+    ctx.restore();
+    ctx.fillStyle = "#111"; ctx.font = `${13 * (window.devicePixelRatio || 1)}px system-ui`;
+    const who = f.state.startsWith("deploy") ? (f.state === "deploy_learned" ? "deploy: learned policy" : "deploy: Default DWA") : `trial ${f.trial}`;
+    ctx.fillText(`${who} · ${fmt(f.traversal_s, 1)} s · v ${fmt(f.velocity[0])} m/s · ${app.speed}×`, 10, 20 * (window.devicePixelRatio || 1));
+  }
+  requestAnimationFrame(draw);
+}
+
+function drawTimeline() {
+  const w = tl.width, h = tl.height;
+  tctx.clearRect(0, 0, w, h);
+  const n = TIMELINE_WINDOWS, cw = w / n;
+  app.timeline.forEach((l, i) => {
+    tctx.fillStyle = l.value === "bad" ? "#d62728" : l.value === "good" ? "#2ca02c" : "#2a3540";
+    const hh = l.value === "bad" ? h : h * 0.55;
+    tctx.fillRect(i * cw, h - hh, Math.max(1, cw - 1), hh);
+  });
+}
+
+connect();
+resize();
+requestAnimationFrame(draw);

@@ -1,0 +1,187 @@
+//! The session log, `DIR/session.jsonl`: one JSON object per line, appended as things happen,
+//! so a crash loses at most the line being written. The first line describes the session;
+//! `sample` lines are the format `appl train --from-samples` reads (see `appl_learn::record`).
+//!
+//! ```text
+//! {"kind":"session","version":1,"world":"barn:250","method":"apple-disc","mode":"negative-only",…}
+//! {"kind":"feedback","seq":12,"tick":311,"window":30,"value":"bad","source":"key","counted":true,…}
+//! {"kind":"label","window":30,"trial":1,"tick_start":300,"tick_end":310,"set":3,"value":"bad",…}
+//! {"kind":"sample","episode":1,"time":15.0,"world":"barn:250","obs":{…},"action":{"set":3},"feedback":0.5}
+//! {"kind":"trial","trial":1,"outcome":"success","time_s":31.2,"path_length_m":10.1,"good":58,"bad":6}
+//! {"kind":"deploy","seed":…,"learned":{…},"default":{…},"samples":640}
+//! {"kind":"event","what":"pause","reason":"the page is hidden","tick":900}
+//! ```
+
+use crate::protocol::Mode;
+use crate::session::{DeployResult, Resume, TrialResult};
+use appl_learn::dataset::{Dataset, Sample};
+use appl_learn::feedback::FeedbackScale;
+use appl_learn::observation::BEAMS;
+use appl_learn::policy::Method;
+use appl_learn::record::read_samples;
+use appl_nav::params::ParamSet;
+use serde::{Deserialize, Serialize};
+use std::fs::{File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The log's file name inside a session directory.
+pub const LOG_FILE: &str = "session.jsonl";
+pub const LOG_VERSION: u32 = 1;
+
+/// The first line of a log.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    pub kind: String,
+    pub version: u32,
+    pub world: String,
+    pub method: Method,
+    pub mode: Mode,
+    pub explore_rate: f64,
+    pub seed: u64,
+    pub scale: FeedbackScale,
+    pub library: Vec<ParamSet>,
+}
+
+/// Why a log cannot be used; names the file and line.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    #[error("{file}: {source}")]
+    Io { file: PathBuf, source: std::io::Error },
+    #[error("{file}: line {line}: {message}")]
+    Line { file: PathBuf, line: usize, message: String },
+}
+
+/// Appends lines to a session log.
+pub struct SessionLog {
+    file: File,
+    path: PathBuf,
+}
+
+impl SessionLog {
+    /// A new log in `dir` (which must not hold one), starting with `header`.
+    pub fn create(dir: &Path, header: &Header) -> Result<SessionLog, LogError> {
+        let path = dir.join(LOG_FILE);
+        let io = |source| LogError::Io { file: path.clone(), source };
+        std::fs::create_dir_all(dir).map_err(io)?;
+        let file = OpenOptions::new().write(true).create_new(true).open(&path).map_err(io)?;
+        let mut log = SessionLog { file, path };
+        log.append(header)?;
+        Ok(log)
+    }
+
+    /// Opens an existing log for appending (after [`read`] has checked it).
+    pub fn reopen(dir: &Path) -> Result<SessionLog, LogError> {
+        let path = dir.join(LOG_FILE);
+        let file = OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .map_err(|source| LogError::Io { file: path.clone(), source })?;
+        Ok(SessionLog { file, path })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// One line, written with a single `write` so a crash leaves at most a partial last line.
+    pub fn append(&mut self, value: &impl Serialize) -> Result<(), LogError> {
+        let mut line = serde_json::to_vec(value).expect("log lines serialise");
+        line.push(b'\n');
+        self.file.write_all(&line).map_err(|source| LogError::Io { file: self.path.clone(), source })
+    }
+
+    /// Forces what was appended to disk (at trial ends and saves).
+    pub fn sync(&mut self) -> Result<(), LogError> {
+        self.file.sync_data().map_err(|source| LogError::Io { file: self.path.clone(), source })
+    }
+}
+
+/// What a log holds, for `--resume`.
+pub struct Recovered {
+    pub header: Header,
+    pub samples: Vec<Sample>,
+    pub resume: Resume,
+    /// A partial last line (from a crash) that was cut off, in bytes.
+    pub dropped_tail: usize,
+}
+
+/// Reads a session directory's log. A partial last line (a crash mid-write) is cut off the file,
+/// so appending goes on from a whole line; any other bad line is an error.
+pub fn read(dir: &Path) -> Result<Recovered, LogError> {
+    let path = dir.join(LOG_FILE);
+    let io = |source| LogError::Io { file: path.clone(), source };
+    let bytes = std::fs::read(&path).map_err(io)?;
+    let whole = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    let dropped_tail = bytes.len() - whole;
+    let text = std::str::from_utf8(&bytes[..whole]).map_err(|e| LogError::Line {
+        file: path.clone(),
+        line: 0,
+        message: format!("not UTF-8: {e}"),
+    })?;
+    let line_err = |line: usize, message: String| LogError::Line { file: path.clone(), line, message };
+    let first = text.lines().next().ok_or_else(|| line_err(1, "the log is empty".into()))?;
+    let header: Header =
+        serde_json::from_str(first).map_err(|e| line_err(1, format!("not a session header: {e}")))?;
+    if header.kind != "session" || header.version != LOG_VERSION {
+        return Err(line_err(1, format!("expected a version {LOG_VERSION} session header")));
+    }
+    let mut resume = Resume::default();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let v: serde_json::Value =
+            serde_json::from_str(line).map_err(|e| line_err(i + 1, format!("not JSON: {e}")))?;
+        let field = |k: &str| v.get(k).and_then(|x| x.as_u64());
+        match v.get("kind").and_then(|k| k.as_str()) {
+            Some("label") => {
+                resume.tick = resume.tick.max(field("tick_end").unwrap_or(0));
+                resume.next_window = resume.next_window.max(field("window").map_or(0, |w| w + 1));
+                match v.get("value").and_then(|x| x.as_str()) {
+                    Some("good") => resume.good += 1,
+                    Some("bad") => resume.bad += 1,
+                    _ => {}
+                }
+            }
+            Some("trial") => resume.trials.push(
+                serde_json::from_value::<TrialResult>(v).map_err(|e| line_err(i + 1, format!("trial: {e}")))?,
+            ),
+            Some("deploy") => resume.deploys.push(
+                serde_json::from_value::<DeployResult>(v).map_err(|e| line_err(i + 1, format!("deploy: {e}")))?,
+            ),
+            Some("feedback") | Some("event") => {
+                resume.tick = resume.tick.max(field("tick").unwrap_or(0));
+            }
+            _ => {}
+        }
+    }
+    let sets = (header.method == Method::Discrete).then_some(header.library.len());
+    let mut dataset = Dataset::new(BEAMS, 1);
+    let mut samples = Vec::new();
+    // read_samples checks every sample line; collect them through a one-slot dataset's checks.
+    for (i, line) in text.lines().enumerate() {
+        if !line.contains("\"kind\":\"sample\"") {
+            continue;
+        }
+        let scale = header.scale;
+        read_samples(line, sets, |e| scale.level_of(e, 2) as u16, &mut dataset)
+            .map_err(|e| line_err(i + 1, e.message))?;
+        let s: appl_learn::record::LoggedSample =
+            serde_json::from_str(line).map_err(|e| line_err(i + 1, e.to_string()))?;
+        if let Some(value) = s.feedback {
+            let action = match s.action {
+                appl_learn::record::LoggedAction::Set(k) => appl_learn::dataset::Action::Set(k),
+                appl_learn::record::LoggedAction::Theta(t) => {
+                    appl_learn::dataset::Action::Theta(std::array::from_fn(|j| t[j]))
+                }
+            };
+            samples.push(Sample { obs: s.obs, action, value, level: scale.level_of(value, 2) as u16 });
+        }
+    }
+    if dropped_tail > 0 {
+        let f = OpenOptions::new().write(true).open(&path).map_err(io)?;
+        f.set_len(whole as u64).map_err(io)?;
+        f.sync_all().map_err(io)?;
+    }
+    // A new trial starts on the tick after the last one recorded.
+    resume.tick += 1;
+    Ok(Recovered { header, samples, resume, dropped_tail })
+}

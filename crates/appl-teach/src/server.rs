@@ -1,0 +1,525 @@
+//! The teaching server: axum serves the page (embedded in the binary) and a WebSocket per tab;
+//! one session thread owns the [`TeachSession`], runs its clock (real time × speed), writes the
+//! log and sends frames to every tab.
+//!
+//! The first tab to connect teaches; later tabs get a read-only view (and the oldest of them
+//! takes over when the teacher's tab closes). In negative-only mode silence counts as praise,
+//! so the session pauses — and makes no labels — when the teacher's page is hidden or loses
+//! focus, the gamepad in use disconnects, its heartbeat stops for [`HEARTBEAT_TIMEOUT`], or the
+//! tab closes.
+
+use crate::log::SessionLog;
+use crate::protocol::{self, ClientMessage, Control, GamepadState, Mode, ProtocolError};
+use crate::session::{Event, Frame, TeachSession};
+use appl_learn::checkpoint::ModelCard;
+use axum::Router;
+use axum::extract::State;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::http::header;
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use futures_util::{SinkExt, StreamExt};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::time::{Duration, Instant};
+
+/// The teacher's page sends its attention heartbeat every 250 ms; this long without one pauses.
+pub const HEARTBEAT_TIMEOUT: Duration = Duration::from_millis(1500);
+/// Frames sent per second at most (the page interpolates to its own frame rate).
+const FRAME_HZ: f64 = 30.0;
+/// Controller period of the simulation, s.
+const TICK_S: f64 = 0.05;
+/// Messages queued for a tab that does not read; beyond this, messages to it are dropped.
+const QUEUE: usize = 512;
+
+const INDEX_HTML: &str = include_str!("../assets/index.html");
+const APP_JS: &str = include_str!("../assets/app.js");
+const STYLE_CSS: &str = include_str!("../assets/style.css");
+
+/// How the session thread runs.
+#[derive(Clone, Debug)]
+pub struct ServeOptions {
+    /// The session directory (log and model).
+    pub dir: PathBuf,
+    /// Playback speed at the start (× real time).
+    pub speed: f64,
+    /// The model card saved with every checkpoint (progress is filled in).
+    pub card: ModelCard,
+}
+
+enum Command {
+    Connect { id: u64, tx: tokio::sync::mpsc::Sender<String> },
+    Disconnect { id: u64 },
+    Text { id: u64, text: String },
+    Binary { id: u64 },
+}
+
+/// What the web handlers share.
+#[derive(Clone)]
+pub struct App {
+    commands: Sender<Command>,
+    next_id: Arc<AtomicU64>,
+}
+
+/// Starts the session thread; returns the handle the web server routes to.
+pub fn spawn_session(session: TeachSession, log: SessionLog, opts: ServeOptions) -> App {
+    let (commands, rx) = channel();
+    std::thread::Builder::new()
+        .name("teach-session".into())
+        .spawn(move || SessionThread::new(session, log, opts).run(&rx))
+        .expect("spawning the session thread");
+    App { commands, next_id: Arc::new(AtomicU64::new(1)) }
+}
+
+/// The routes: the page, its script and style, and `/ws`.
+pub fn router(app: App) -> Router {
+    Router::new()
+        .route("/", get(|| async { asset("text/html; charset=utf-8", INDEX_HTML) }))
+        .route("/app.js", get(|| async { asset("text/javascript; charset=utf-8", APP_JS) }))
+        .route("/style.css", get(|| async { asset("text/css; charset=utf-8", STYLE_CSS) }))
+        .route("/ws", get(ws_handler))
+        .with_state(app)
+}
+
+/// Serves `app` on `listener` until the process ends.
+pub async fn serve(listener: tokio::net::TcpListener, app: App) -> std::io::Result<()> {
+    axum::serve(listener, router(app)).await
+}
+
+/// Builds a runtime, binds `addr`, calls `on_bound` with the bound address (port 0 picks one),
+/// and serves until the process ends.
+pub fn serve_blocking(addr: std::net::SocketAddr, app: App, on_bound: impl FnOnce(std::net::SocketAddr)) -> std::io::Result<()> {
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    rt.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(addr).await?;
+        on_bound(listener.local_addr()?);
+        serve(listener, app).await
+    })
+}
+
+fn asset(kind: &'static str, body: &'static str) -> Response {
+    ([(header::CONTENT_TYPE, kind), (header::CACHE_CONTROL, "no-cache")], body).into_response()
+}
+
+async fn ws_handler(ws: WebSocketUpgrade, State(app): State<App>) -> Response {
+    // Far above the protocol's own limit, so that an oversized message still reaches the
+    // session and gets its error reply instead of closing the socket.
+    ws.max_message_size(1 << 20).on_upgrade(move |socket| connection(socket, app))
+}
+
+async fn connection(socket: WebSocket, app: App) {
+    let id = app.next_id.fetch_add(1, Ordering::Relaxed);
+    let (mut sink, mut stream) = socket.split();
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<String>(QUEUE);
+    if app.commands.send(Command::Connect { id, tx }).is_err() {
+        return;
+    }
+    let writer = tokio::spawn(async move {
+        while let Some(text) = rx.recv().await {
+            if sink.send(Message::Text(text.into())).await.is_err() {
+                break;
+            }
+        }
+    });
+    while let Some(Ok(msg)) = stream.next().await {
+        let cmd = match msg {
+            Message::Text(t) => Command::Text { id, text: t.to_string() },
+            Message::Binary(_) => Command::Binary { id },
+            Message::Close(_) => break,
+            Message::Ping(_) | Message::Pong(_) => continue,
+        };
+        if app.commands.send(cmd).is_err() {
+            break;
+        }
+    }
+    let _ = app.commands.send(Command::Disconnect { id });
+    writer.abort();
+}
+
+/// Messages to the page.
+#[derive(Serialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+enum Out<'a> {
+    Hello { role: &'static str, message: Option<&'a str>, session: &'a serde_json::Value },
+    Frame(&'a Frame),
+    Ack { seq: u64, tick: u64, window: u64, value: protocol::Judgement, counted: bool },
+    Label(&'a crate::session::LabelMade),
+    Trial(&'a crate::session::TrialResult),
+    Deploy(&'a crate::session::DeployResult),
+    State { state: &'static str, reason: Option<&'a str>, mode: Mode, speed: f64 },
+    Saved { path: String },
+    Error { seq: Option<u64>, message: String },
+}
+
+/// The grace of [`crate::session::GRACE_TICKS`] (at real time) at `speed`: the same wall time.
+fn grace_ticks(speed: f64) -> u64 {
+    (crate::session::GRACE_TICKS as f64 * speed).ceil() as u64
+}
+
+fn text(out: &Out) -> String {
+    serde_json::to_string(out).expect("messages serialise")
+}
+
+struct Conn {
+    id: u64,
+    tx: tokio::sync::mpsc::Sender<String>,
+    last_seq: Option<u64>,
+}
+
+struct SessionThread {
+    session: TeachSession,
+    log: SessionLog,
+    opts: ServeOptions,
+    conns: Vec<Conn>,
+    teacher: Option<u64>,
+    speed: f64,
+    last_heartbeat: Option<Instant>,
+    /// Why the teacher is not watching (negative-only mode pauses on it).
+    inattention: Option<&'static str>,
+    next_tick_at: Instant,
+    last_frame_at: Instant,
+    started: Instant,
+    log_error: Option<String>,
+}
+
+impl SessionThread {
+    fn new(mut session: TeachSession, log: SessionLog, opts: ServeOptions) -> SessionThread {
+        let now = Instant::now();
+        session.set_grace_ticks(grace_ticks(opts.speed));
+        SessionThread {
+            speed: opts.speed,
+            session,
+            log,
+            opts,
+            conns: Vec::new(),
+            teacher: None,
+            last_heartbeat: None,
+            inattention: None,
+            next_tick_at: now,
+            last_frame_at: now,
+            started: now,
+            log_error: None,
+        }
+    }
+
+    fn run(mut self, rx: &Receiver<Command>) {
+        loop {
+            let now = Instant::now();
+            let wait = if self.session.running() {
+                self.next_tick_at.saturating_duration_since(now).min(Duration::from_millis(50))
+            } else {
+                Duration::from_millis(50)
+            };
+            match rx.recv_timeout(wait) {
+                Ok(cmd) => self.command(cmd),
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => return,
+            }
+            while let Ok(cmd) = rx.try_recv() {
+                self.command(cmd);
+            }
+            self.check_heartbeat();
+            self.advance();
+        }
+    }
+
+    /// Steps the simulation up to the wall clock × speed, then sends a frame if one is due.
+    fn advance(&mut self) {
+        if !self.session.running() {
+            self.next_tick_at = Instant::now();
+            return;
+        }
+        let period = Duration::from_secs_f64(TICK_S / self.speed);
+        let mut stepped = 0;
+        while Instant::now() >= self.next_tick_at && stepped < 16 && self.session.running() {
+            let events = self.session.step();
+            self.events(events);
+            self.next_tick_at += period;
+            stepped += 1;
+        }
+        // Behind by more than a quarter second (a slow machine): slow down, do not spiral.
+        if Instant::now().saturating_duration_since(self.next_tick_at) > Duration::from_millis(250) {
+            self.next_tick_at = Instant::now();
+        }
+        if stepped > 0 && self.last_frame_at.elapsed().as_secs_f64() >= 1.0 / FRAME_HZ {
+            self.send_frame();
+        }
+    }
+
+    fn send_frame(&mut self) {
+        self.last_frame_at = Instant::now();
+        let frame = self.session.frame();
+        self.broadcast(&text(&Out::Frame(&frame)));
+    }
+
+    fn broadcast(&self, msg: &str) {
+        for c in &self.conns {
+            let _ = c.tx.try_send(msg.to_string());
+        }
+    }
+
+    fn send_to(&self, id: u64, msg: &str) {
+        if let Some(c) = self.conns.iter().find(|c| c.id == id) {
+            let _ = c.tx.try_send(msg.to_string());
+        }
+    }
+
+    fn error(&self, id: u64, seq: Option<u64>, message: String) {
+        self.send_to(id, &text(&Out::Error { seq, message }));
+    }
+
+    fn append(&mut self, value: &impl Serialize) {
+        if let Err(e) = self.log.append(value) {
+            // Shown on every page; teaching goes on (the model checkpoints still work).
+            let message = format!("the session log cannot be written: {e}");
+            if self.log_error.as_deref() != Some(message.as_str()) {
+                self.broadcast(&text(&Out::Error { seq: None, message: message.clone() }));
+                self.log_error = Some(message);
+            }
+        }
+    }
+
+    fn session_info(&self) -> serde_json::Value {
+        let cfg = self.session.config();
+        let w = &cfg.world;
+        let footprint: Vec<[f64; 4]> = cfg
+            .sim
+            .robot
+            .footprint()
+            .boxes()
+            .iter()
+            .map(|b| [b.center[0], b.center[1], b.half[0], b.half[1]])
+            .collect();
+        let obstacles: Vec<[f64; 3]> = w.obstacles.iter().map(|c| [c.x, c.y, c.r]).collect();
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in w.obstacles.iter().map(|c| [c.x, c.y]).chain([[w.protocol.start.x, w.protocol.start.y], w.protocol.goal])
+        {
+            for k in 0..2 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        serde_json::json!({
+            "world": w.name,
+            "method": cfg.method,
+            "mode": cfg.mode,
+            "speed": self.speed,
+            "explore_rate": cfg.explore_rate,
+            "dir": self.opts.dir.display().to_string(),
+            "log": self.log.path().display().to_string(),
+            "obstacles": obstacles,
+            "start": [w.protocol.start.x, w.protocol.start.y, w.protocol.start.yaw],
+            "goal": w.protocol.goal,
+            "success_radius": w.protocol.success_radius,
+            "bounds": [lo[0] - 0.5, lo[1] - 0.5, hi[0] + 0.5, hi[1] + 0.5],
+            "footprint": footprint,
+            "library": cfg.library,
+            "params": appl_nav::params::PARAMS.iter().map(|p| p.name).collect::<Vec<_>>(),
+            "trials": self.session.trials(),
+            "deploys": self.session.deploys(),
+            "heartbeat_timeout_ms": HEARTBEAT_TIMEOUT.as_millis() as u64,
+        })
+    }
+
+    fn hello(&self, id: u64) {
+        let info = self.session_info();
+        let (role, message) = if self.teacher == Some(id) {
+            ("teacher", None)
+        } else {
+            ("viewer", Some("Read-only view: another tab is teaching this session. Close it to take over here."))
+        };
+        self.send_to(id, &text(&Out::Hello { role, message, session: &info }));
+        self.send_to(id, &text(&Out::Frame(&self.session.frame())));
+        self.send_to(id, &self.state_text());
+    }
+
+    fn state_text(&self) -> String {
+        text(&Out::State {
+            state: self.session.state_name(),
+            reason: self.session.pause_reason(),
+            mode: self.session.mode(),
+            speed: self.speed,
+        })
+    }
+
+    fn command(&mut self, cmd: Command) {
+        match cmd {
+            Command::Connect { id, tx } => {
+                self.conns.push(Conn { id, tx, last_seq: None });
+                if self.teacher.is_none() {
+                    self.teacher = Some(id);
+                    self.last_heartbeat = Some(Instant::now());
+                    self.inattention = None;
+                }
+                self.hello(id);
+            }
+            Command::Disconnect { id } => {
+                self.conns.retain(|c| c.id != id);
+                if self.teacher == Some(id) {
+                    self.teacher = None;
+                    self.last_heartbeat = None;
+                    self.pause_for("the teaching tab closed");
+                    if let Some(next) = self.conns.first().map(|c| c.id) {
+                        self.teacher = Some(next);
+                        self.last_heartbeat = Some(Instant::now());
+                        self.hello(next);
+                    }
+                }
+            }
+            Command::Binary { id } => self.error(id, None, ProtocolError::Binary.to_string()),
+            Command::Text { id, text } => {
+                let Some(conn) = self.conns.iter().find(|c| c.id == id) else { return };
+                let msg = match protocol::parse(&text, conn.last_seq) {
+                    Ok(m) => m,
+                    Err(e) => return self.error(id, None, e.to_string()),
+                };
+                if let Some(c) = self.conns.iter_mut().find(|c| c.id == id) {
+                    c.last_seq = Some(msg.seq());
+                }
+                if self.teacher != Some(id) {
+                    if !matches!(msg, ClientMessage::Attention { .. }) {
+                        self.error(id, Some(msg.seq()), "read-only view: another tab is teaching".into());
+                    }
+                    return;
+                }
+                self.client(id, msg);
+            }
+        }
+    }
+
+    fn client(&mut self, id: u64, msg: ClientMessage) {
+        let seq = msg.seq();
+        match msg {
+            ClientMessage::Attention { visible, focused, gamepad, .. } => {
+                self.last_heartbeat = Some(Instant::now());
+                self.inattention = if !visible {
+                    Some("the page is hidden")
+                } else if !focused {
+                    Some("the page lost focus")
+                } else if gamepad == GamepadState::Disconnected {
+                    Some("the gamepad disconnected")
+                } else {
+                    None
+                };
+                if let Some(reason) = self.inattention {
+                    self.pause_for(reason);
+                }
+            }
+            ClientMessage::Feedback { tick, value, source, .. } => match self.session.feedback(tick, value, source) {
+                Ok(ack) => {
+                    self.append(&serde_json::json!({
+                        "kind": "feedback", "seq": seq, "tick": tick, "window": ack.window, "value": value,
+                        "source": source, "counted": ack.counted, "trial": self.session.trial(),
+                        "wall_s": self.started.elapsed().as_secs_f64(),
+                    }));
+                    let out = Out::Ack { seq, tick, window: ack.window, value, counted: ack.counted };
+                    self.send_to(id, &text(&out));
+                }
+                Err(m) => self.error(id, Some(seq), m),
+            },
+            ClientMessage::Speed { value, .. } => {
+                self.speed = value;
+                self.session.set_grace_ticks(grace_ticks(value));
+                self.broadcast(&self.state_text());
+            }
+            ClientMessage::Mode { value, .. } => {
+                let events = self.session.set_mode(value);
+                self.append(&serde_json::json!({"kind": "event", "what": "mode", "mode": value, "tick": self.session.tick()}));
+                self.events(events);
+            }
+            ClientMessage::Control { action, .. } => {
+                let events = match action {
+                    Control::Start | Control::NextTrial | Control::Deploy => {
+                        if let (Some(reason), Mode::NegativeOnly) = (self.inattention, self.session.mode()) {
+                            return self.error(id, Some(seq), format!("cannot go on while {reason}"));
+                        }
+                        self.next_tick_at = Instant::now();
+                        match action {
+                            Control::Start => self.session.start(),
+                            Control::NextTrial => self.session.next_trial(),
+                            _ => self.session.deploy(),
+                        }
+                    }
+                    Control::Pause => self.session.pause("paused by the teacher", false),
+                    Control::Save => {
+                        match self.save() {
+                            Ok(path) => self.send_to(id, &text(&Out::Saved { path })),
+                            Err(m) => self.error(id, Some(seq), m),
+                        }
+                        return;
+                    }
+                };
+                self.events(events);
+            }
+        }
+    }
+
+    /// Pauses a taught trial for lost attention (the window it cuts gets no label).
+    fn pause_for(&mut self, reason: &str) {
+        if self.session.mode() == Mode::NegativeOnly && self.session.activity() == crate::session::Activity::Teaching {
+            let events = self.session.pause(reason, true);
+            if !events.is_empty() {
+                self.append(&serde_json::json!({"kind": "event", "what": "pause", "reason": reason, "tick": self.session.tick()}));
+            }
+            self.events(events);
+        }
+    }
+
+    fn check_heartbeat(&mut self) {
+        if let Some(t) = self.last_heartbeat
+            && t.elapsed() > HEARTBEAT_TIMEOUT
+            && self.session.running()
+        {
+            self.pause_for("the page stopped sending its heartbeat");
+        }
+    }
+
+    fn save(&mut self) -> Result<String, String> {
+        let file = self.opts.dir.join("model.json");
+        let mut card = self.opts.card.clone();
+        card.wall_s = self.started.elapsed().as_secs_f64();
+        card.progress.episodes = self.session.trials().len() as u64;
+        card.progress.successes =
+            self.session.trials().iter().filter(|t| t.outcome.outcome == "success").count() as u64;
+        self.session.learner().save(&file, card).map_err(|e| format!("saving the model: {e}"))?;
+        let _ = self.log.sync();
+        Ok(file.display().to_string())
+    }
+
+    fn events(&mut self, events: Vec<Event>) {
+        for e in events {
+            match e {
+                Event::Label(l) => {
+                    let mut v = serde_json::to_value(&l).expect("labels serialise");
+                    v["kind"] = "label".into();
+                    self.append(&v);
+                    self.broadcast(&text(&Out::Label(&l)));
+                }
+                Event::Sample(s) => self.append(&*s),
+                Event::Trial(t) => {
+                    let mut v = serde_json::to_value(&t).expect("trials serialise");
+                    v["kind"] = "trial".into();
+                    self.append(&v);
+                    self.broadcast(&text(&Out::Trial(&t)));
+                    // Every finished trial is checkpointed.
+                    if let Err(m) = self.save() {
+                        self.broadcast(&text(&Out::Error { seq: None, message: m }));
+                    }
+                }
+                Event::Deploy(d) => {
+                    let mut v = serde_json::to_value(&d).expect("deploys serialise");
+                    v["kind"] = "deploy".into();
+                    self.append(&v);
+                    self.broadcast(&text(&Out::Deploy(&d)));
+                }
+                Event::State => {
+                    self.broadcast(&self.state_text());
+                    self.send_frame();
+                }
+            }
+        }
+    }
+}

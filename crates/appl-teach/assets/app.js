@@ -42,8 +42,8 @@ function handle(m) {
     case "state": return stateMsg(m);
     case "ack": return ack(m);
     case "label": return label(m);
-    case "trial": app.trials.push(m); return renderTrials();
-    case "deploy": app.deploys.push(m); return renderDeploy();
+    case "trial": app.trials.push(m); app.lastEnded = "trial"; return renderTrials();
+    case "deploy": app.deploys.push(m); app.lastEnded = "deploy"; return renderDeploy();
     case "saved": return toast(`model saved: ${m.path}`);
     case "error": app.errors.push(m); return toast(m.message, true);
   }
@@ -222,8 +222,11 @@ function renderOverlay() {
   else if (app.state === "paused") { title = "Paused"; text = (app.reason || "") + " — press Start (Space) to go on."; }
   else if (app.state === "between_trials") {
     const d = app.deploys[app.deploys.length - 1];
-    title = lastTrial ? `Trial ${lastTrial.trial}: ${lastTrial.outcome} in ${fmt(lastTrial.time_s, 1)} s` : "Done";
-    if (d && !lastTrial) title = "Deployed";
+    if (app.lastEnded === "deploy" && d) {
+      title = `Deployed: learned ${d.learned.outcome} in ${fmt(d.learned.time_s, 1)} s · Default ${d.default.outcome} in ${fmt(d.default.time_s, 1)} s`;
+    } else {
+      title = lastTrial ? `Trial ${lastTrial.trial}: ${lastTrial.outcome} in ${fmt(lastTrial.time_s, 1)} s` : "Done";
+    }
     text = "Start (Space) the next trial, or Deploy (D) to compare the learned policy with Default.";
   }
   o.hidden = !title;

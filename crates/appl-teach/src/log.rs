@@ -13,7 +13,7 @@
 //! ```
 
 use crate::protocol::Mode;
-use crate::session::{DeployResult, Resume, TrialResult};
+use crate::session::{DeployResult, Event, Resume, TrialResult};
 use appl_learn::dataset::{Dataset, Sample};
 use appl_learn::feedback::FeedbackScale;
 use appl_learn::observation::BEAMS;
@@ -91,6 +91,23 @@ impl SessionLog {
         self.file.write_all(&line).map_err(|source| LogError::Io { file: self.path.clone(), source })
     }
 
+    /// The log line of a session event (labels, samples, trials, deployments; state changes
+    /// are not logged).
+    pub fn record(&mut self, event: &Event) -> Result<(), LogError> {
+        let tagged = |v: serde_json::Value, kind: &str| {
+            let mut v = v;
+            v["kind"] = kind.into();
+            v
+        };
+        match event {
+            Event::Label(l) => self.append(&tagged(serde_json::to_value(l).expect("labels serialise"), "label")),
+            Event::Sample(s) => self.append(&**s),
+            Event::Trial(t) => self.append(&tagged(serde_json::to_value(t).expect("trials serialise"), "trial")),
+            Event::Deploy(d) => self.append(&tagged(serde_json::to_value(d).expect("deploys serialise"), "deploy")),
+            Event::State => Ok(()),
+        }
+    }
+
     /// Forces what was appended to disk (at trial ends and saves).
     pub fn sync(&mut self) -> Result<(), LogError> {
         self.file.sync_data().map_err(|source| LogError::Io { file: self.path.clone(), source })
@@ -121,15 +138,13 @@ pub fn read(dir: &Path) -> Result<Recovered, LogError> {
     })?;
     let line_err = |line: usize, message: String| LogError::Line { file: path.clone(), line, message };
     let first = text.lines().next().ok_or_else(|| line_err(1, "the log is empty".into()))?;
-    let header: Header =
-        serde_json::from_str(first).map_err(|e| line_err(1, format!("not a session header: {e}")))?;
+    let header: Header = serde_json::from_str(first).map_err(|e| line_err(1, format!("not a session header: {e}")))?;
     if header.kind != "session" || header.version != LOG_VERSION {
         return Err(line_err(1, format!("expected a version {LOG_VERSION} session header")));
     }
     let mut resume = Resume::default();
     for (i, line) in text.lines().enumerate().skip(1) {
-        let v: serde_json::Value =
-            serde_json::from_str(line).map_err(|e| line_err(i + 1, format!("not JSON: {e}")))?;
+        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| line_err(i + 1, format!("not JSON: {e}")))?;
         let field = |k: &str| v.get(k).and_then(|x| x.as_u64());
         match v.get("kind").and_then(|k| k.as_str()) {
             Some("label") => {
@@ -141,12 +156,12 @@ pub fn read(dir: &Path) -> Result<Recovered, LogError> {
                     _ => {}
                 }
             }
-            Some("trial") => resume.trials.push(
-                serde_json::from_value::<TrialResult>(v).map_err(|e| line_err(i + 1, format!("trial: {e}")))?,
-            ),
-            Some("deploy") => resume.deploys.push(
-                serde_json::from_value::<DeployResult>(v).map_err(|e| line_err(i + 1, format!("deploy: {e}")))?,
-            ),
+            Some("trial") => resume
+                .trials
+                .push(serde_json::from_value::<TrialResult>(v).map_err(|e| line_err(i + 1, format!("trial: {e}")))?),
+            Some("deploy") => resume
+                .deploys
+                .push(serde_json::from_value::<DeployResult>(v).map_err(|e| line_err(i + 1, format!("deploy: {e}")))?),
             Some("feedback") | Some("event") => {
                 resume.tick = resume.tick.max(field("tick").unwrap_or(0));
             }

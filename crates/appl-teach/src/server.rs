@@ -91,7 +91,11 @@ pub async fn serve(listener: tokio::net::TcpListener, app: App) -> std::io::Resu
 
 /// Builds a runtime, binds `addr`, calls `on_bound` with the bound address (port 0 picks one),
 /// and serves until the process ends.
-pub fn serve_blocking(addr: std::net::SocketAddr, app: App, on_bound: impl FnOnce(std::net::SocketAddr)) -> std::io::Result<()> {
+pub fn serve_blocking(
+    addr: std::net::SocketAddr,
+    app: App,
+    on_bound: impl FnOnce(std::net::SocketAddr),
+) -> std::io::Result<()> {
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     rt.block_on(async move {
         let listener = tokio::net::TcpListener::bind(addr).await?;
@@ -273,12 +277,16 @@ impl SessionThread {
 
     fn append(&mut self, value: &impl Serialize) {
         if let Err(e) = self.log.append(value) {
-            // Shown on every page; teaching goes on (the model checkpoints still work).
-            let message = format!("the session log cannot be written: {e}");
-            if self.log_error.as_deref() != Some(message.as_str()) {
-                self.broadcast(&text(&Out::Error { seq: None, message: message.clone() }));
-                self.log_error = Some(message);
-            }
+            self.log_failed(e);
+        }
+    }
+
+    /// Shown on every page (once per distinct error); teaching goes on.
+    fn log_failed(&mut self, e: crate::log::LogError) {
+        let message = format!("the session log cannot be written: {e}");
+        if self.log_error.as_deref() != Some(message.as_str()) {
+            self.broadcast(&text(&Out::Error { seq: None, message: message.clone() }));
+            self.log_error = Some(message);
         }
     }
 
@@ -295,7 +303,8 @@ impl SessionThread {
             .collect();
         let obstacles: Vec<[f64; 3]> = w.obstacles.iter().map(|c| [c.x, c.y, c.r]).collect();
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-        for p in w.obstacles.iter().map(|c| [c.x, c.y]).chain([[w.protocol.start.x, w.protocol.start.y], w.protocol.goal])
+        for p in
+            w.obstacles.iter().map(|c| [c.x, c.y]).chain([[w.protocol.start.x, w.protocol.start.y], w.protocol.goal])
         {
             for k in 0..2 {
                 lo[k] = lo[k].min(p[k]);
@@ -427,7 +436,9 @@ impl SessionThread {
             }
             ClientMessage::Mode { value, .. } => {
                 let events = self.session.set_mode(value);
-                self.append(&serde_json::json!({"kind": "event", "what": "mode", "mode": value, "tick": self.session.tick()}));
+                self.append(
+                    &serde_json::json!({"kind": "event", "what": "mode", "mode": value, "tick": self.session.tick()}),
+                );
                 self.events(events);
             }
             ClientMessage::Control { action, .. } => {
@@ -491,30 +502,20 @@ impl SessionThread {
 
     fn events(&mut self, events: Vec<Event>) {
         for e in events {
-            match e {
-                Event::Label(l) => {
-                    let mut v = serde_json::to_value(&l).expect("labels serialise");
-                    v["kind"] = "label".into();
-                    self.append(&v);
-                    self.broadcast(&text(&Out::Label(&l)));
-                }
-                Event::Sample(s) => self.append(&*s),
+            if let Err(err) = self.log.record(&e) {
+                self.log_failed(err);
+            }
+            match &e {
+                Event::Label(l) => self.broadcast(&text(&Out::Label(l))),
+                Event::Sample(_) => {}
                 Event::Trial(t) => {
-                    let mut v = serde_json::to_value(&t).expect("trials serialise");
-                    v["kind"] = "trial".into();
-                    self.append(&v);
-                    self.broadcast(&text(&Out::Trial(&t)));
+                    self.broadcast(&text(&Out::Trial(t)));
                     // Every finished trial is checkpointed.
                     if let Err(m) = self.save() {
                         self.broadcast(&text(&Out::Error { seq: None, message: m }));
                     }
                 }
-                Event::Deploy(d) => {
-                    let mut v = serde_json::to_value(&d).expect("deploys serialise");
-                    v["kind"] = "deploy".into();
-                    self.append(&v);
-                    self.broadcast(&text(&Out::Deploy(&d)));
-                }
+                Event::Deploy(d) => self.broadcast(&text(&Out::Deploy(d))),
                 Event::State => {
                     self.broadcast(&self.state_text());
                     self.send_frame();

@@ -239,8 +239,7 @@ impl TeachSession {
         let sim = Sim::new(cfg.sim.clone()).map_err(|e| e.to_string())?;
         let nav = Navigator::new(cfg.nav.clone(), &cfg.library[0], &cfg.sim.laser).map_err(|e| e.to_string())?;
         let rng = stream(cfg.seed, &[label("teach-explore"), resume.trials.len() as u64]);
-        let current =
-            Current { theta: cfg.library[0].clone(), set: Some(0), action: Action::Set(0), exploring: false };
+        let current = Current { theta: cfg.library[0].clone(), set: Some(0), action: Action::Set(0), exploring: false };
         Ok(TeachSession {
             sim,
             nav,
@@ -564,7 +563,9 @@ impl TeachSession {
 
     fn predict(&self, policy: &Policy, x: &[f32], action: Action) -> f32 {
         let e = match (policy, action) {
-            (Policy::Discrete(d), Action::Set(k)) => d.expected_feedback(x).ok().and_then(|v| v.get(k as usize).copied()),
+            (Policy::Discrete(d), Action::Set(k)) => {
+                d.expected_feedback(x).ok().and_then(|v| v.get(k as usize).copied())
+            }
             (Policy::Continuous(c), Action::Theta(a)) => c.expected_feedback(x, &a).ok().map(|v| v[0]),
             _ => None,
         };
@@ -696,17 +697,13 @@ impl TeachSession {
     }
 
     fn end_drive(&mut self, aborted: bool, events: &mut Vec<Event>) {
-        let Some(drive) = self.drive.take() else { return };
+        // The ended drive stays in place, so the page keeps showing where it ended.
+        let Some(drive) = self.drive.clone() else { return };
         let record = drive.finish(&self.sim, &self.nav).record;
         let outcome = Outcome::of(&record, aborted);
         match self.activity {
             Activity::Teaching => {
-                let t = TrialResult {
-                    trial: self.trial,
-                    outcome,
-                    good: self.trial_counts.0,
-                    bad: self.trial_counts.1,
-                };
+                let t = TrialResult { trial: self.trial, outcome, good: self.trial_counts.0, bad: self.trial_counts.1 };
                 self.trials.push(t.clone());
                 events.push(Event::Trial(t));
                 self.activity = Activity::Idle;

@@ -23,7 +23,12 @@ use tokio_tungstenite::tungstenite::Message;
 type Ws = tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
 fn hyper() -> Hyper {
-    Hyper { batch_size: 16, updates_per_sample: 2.0, warmup_samples: 4, ..Hyper::paper(Method::Discrete, Levels::Discrete(2)) }
+    Hyper {
+        batch_size: 16,
+        updates_per_sample: 2.0,
+        warmup_samples: 4,
+        ..Hyper::paper(Method::Discrete, Levels::Discrete(2))
+    }
 }
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -143,7 +148,11 @@ impl Client {
 }
 
 fn log_lines(dir: &Path) -> Vec<Value> {
-    std::fs::read_to_string(dir.join("session.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    std::fs::read_to_string(dir.join("session.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -175,12 +184,24 @@ async fn malformed_oversized_binary_and_out_of_order_messages_get_errors_and_the
     let cases: Vec<(Message, &str)> = vec![
         (Message::Text("{not json".into()), "not a valid message"),
         (Message::Text(r#"{"type":"warp","seq":200}"#.into()), "unknown variant `warp`"),
-        (Message::Text(r#"{"type":"feedback","seq":201,"tick":1,"value":"meh","source":"key"}"#.into()), "unknown variant `meh`"),
+        (
+            Message::Text(r#"{"type":"feedback","seq":201,"tick":1,"value":"meh","source":"key"}"#.into()),
+            "unknown variant `meh`",
+        ),
         (Message::Text(r#"{"type":"speed","seq":202,"value":100}"#.into()), "speed 100"),
-        (Message::Text(format!(r#"{{"type":"control","seq":203,"action":"start","pad":"{}"}}"#, "x".repeat(MAX_MESSAGE_BYTES)).into()), "at most 4096"),
+        (
+            Message::Text(
+                format!(r#"{{"type":"control","seq":203,"action":"start","pad":"{}"}}"#, "x".repeat(MAX_MESSAGE_BYTES))
+                    .into(),
+            ),
+            "at most 4096",
+        ),
         (Message::Binary(vec![1, 2, 3].into()), "binary messages"),
         (Message::Text(r#"{"type":"control","seq":102,"action":"start"}"#.into()), "out of order"),
-        (Message::Text(r#"{"type":"feedback","seq":204,"tick":0,"value":"bad","source":"key"}"#.into()), "while a trial is taught"),
+        (
+            Message::Text(r#"{"type":"feedback","seq":204,"tick":0,"value":"bad","source":"key"}"#.into()),
+            "while a trial is taught",
+        ),
     ];
     c.beating = false;
     for (msg, expect) in cases {
@@ -209,7 +230,10 @@ async fn feedback_lands_on_the_tick_it_was_given_for() {
     let seq = c.send(json!({"type": "feedback", "tick": shown, "value": "bad", "source": "key"})).await;
     let ack = c.until("the ack", |v| v["type"] == "ack" || v["type"] == "error").await;
     assert_eq!(ack["type"], "ack", "{ack}");
-    assert_eq!((ack["seq"].as_u64(), ack["tick"].as_u64(), ack["counted"].as_bool()), (Some(seq), Some(shown), Some(true)));
+    assert_eq!(
+        (ack["seq"].as_u64(), ack["tick"].as_u64(), ack["counted"].as_bool()),
+        (Some(seq), Some(shown), Some(true))
+    );
     let window = ack["window"].as_u64().unwrap();
     let label = c.until("its label", |v| v["type"] == "label" && v["window"] == window).await;
     assert_eq!(label["value"], "bad");
@@ -266,7 +290,11 @@ async fn a_hidden_page_or_a_stopped_heartbeat_pauses_the_robot_and_makes_no_labe
     c.attention(true).await;
     c.send(json!({"type": "control", "action": "start"})).await;
     c.until("teaching", |v| v["type"] == "state" && v["state"] == "teaching").await;
-    let after = c.until("the first label past the pause", |v| v["type"] == "label" && v["tick_end"].as_u64().unwrap() > paused_at).await;
+    let after = c
+        .until("the first label past the pause", |v| {
+            v["type"] == "label" && v["tick_end"].as_u64().unwrap() > paused_at
+        })
+        .await;
     if after["tick_start"].as_u64().unwrap() < paused_at {
         assert!(after["value"].is_null(), "the window cut by the pause is not labelled: {after}");
     }

@@ -93,7 +93,8 @@ pub fn teach(args: &TeachArgs) -> Result<()> {
         None => new_session(args)?,
     };
     let world = header.world.parse::<appl_world::spec::WorldSpec>()?.load()?;
-    let [world] = <[_; 1]>::try_from(world).map_err(|w| anyhow::anyhow!("--world names {} worlds, teach takes one", w.len()))?;
+    let [world] =
+        <[_; 1]>::try_from(world).map_err(|w| anyhow::anyhow!("--world names {} worlds, teach takes one", w.len()))?;
     let hyper = teach_hyper(header.method);
     let cfg = SessionConfig {
         world,
@@ -136,7 +137,10 @@ pub fn teach(args: &TeachArgs) -> Result<()> {
     server::serve_blocking(SocketAddr::new(args.bind, args.port), app, |addr| {
         let host = if addr.ip().is_unspecified() { IpAddr::V4(Ipv4Addr::LOCALHOST) } else { addr.ip() };
         println!("teaching {} ({}, {} mode) — session in {}", header.world, header.method, header.mode, dir.display());
-        println!("open http://{}/ in a browser (Ctrl-C to stop; everything is already saved)", SocketAddr::new(host, addr.port()));
+        println!(
+            "open http://{}/ in a browser (Ctrl-C to stop; everything is already saved)",
+            SocketAddr::new(host, addr.port())
+        );
     })
     .with_context(|| format!("cannot listen on {}:{}", args.bind, args.port))
 }
@@ -148,7 +152,8 @@ fn new_session(args: &TeachArgs) -> Result<Prepared> {
     if !matches!(method, Method::Discrete | Method::Continuous) {
         bail!("--method {method}: teaching trains APPLE (apple-disc or apple-cont)");
     }
-    let mode: Mode = args.mode.as_deref().unwrap_or("negative-only").parse().map_err(anyhow::Error::msg).context("--mode")?;
+    let mode: Mode =
+        args.mode.as_deref().unwrap_or("negative-only").parse().map_err(anyhow::Error::msg).context("--mode")?;
     let library = match &args.library {
         Some(p) => crate::train::load_library(p)?,
         None => ParamSet::library_all(),
@@ -224,7 +229,9 @@ fn resume_session(args: &TeachArgs, dir: &Path) -> Result<Prepared> {
     };
     let _ = &mut learner;
     let mut log = SessionLog::reopen(dir)?;
-    log.append(&serde_json::json!({"kind": "event", "what": "resume", "tick": recovered.resume.tick, "mode": header.mode}))?;
+    log.append(
+        &serde_json::json!({"kind": "event", "what": "resume", "tick": recovered.resume.tick, "mode": header.mode}),
+    )?;
     println!(
         "resuming {}: {} trials, {} labels ({} bad)",
         dir.display(),

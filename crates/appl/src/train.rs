@@ -68,8 +68,13 @@ pub struct TrainArgs {
     /// instead of driving: no simulator, no oracle.
     #[arg(long, conflicts_with = "resume")]
     pub from_samples: Option<PathBuf>,
-    /// Network updates for --from-samples (default: updates_per_sample × samples, at least 1000).
-    #[arg(long, requires = "from_samples")]
+    /// Retrain offline from a teaching session directory (`appl teach`): its log's samples, with
+    /// the session's method, library and 2 feedback levels. Default --out: DIR/offline.
+    #[arg(long, conflicts_with_all = ["resume", "from_samples"])]
+    pub from_session: Option<PathBuf>,
+    /// Network updates for --from-samples / --from-session (default: updates_per_sample ×
+    /// samples, at least 1000).
+    #[arg(long)]
     pub updates: Option<u64>,
 }
 
@@ -266,6 +271,12 @@ pub fn progress_bar(quiet: bool, len: u64, unit: &str) -> indicatif::ProgressBar
 }
 
 pub fn train(args: &TrainArgs) -> Result<()> {
+    if let Some(dir) = &args.from_session {
+        return train_from_session(args, dir);
+    }
+    if args.updates.is_some() && args.from_samples.is_none() {
+        bail!("--updates is for --from-samples and --from-session");
+    }
     let method: Method = args.method.parse().map_err(anyhow::Error::msg).context("--method")?;
     match method {
         Method::Appli => return crate::baselines::train_appli(args),
@@ -278,7 +289,8 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     let threads = thread_count(args)?;
     let budget = budget(args, 20_000)?;
     if let Some(log) = &args.from_samples {
-        return train_offline(args, method, levels, log, &out, &card_file);
+        let (library, hyper) = library_and_hyper(args, method, levels)?;
+        return train_offline(args, hyper, library, log, &out, &format!("samples:{}", log.display()));
     }
     let worlds = args.world.parse::<WorldSpec>()?.load()?;
     let nav = match &args.nav_config {
@@ -433,19 +445,37 @@ pub fn new_card(
     }
 }
 
+/// `--from-session DIR`: `--from-samples DIR/session.jsonl` with the session's own method,
+/// library and teaching hyperparameters.
+fn train_from_session(args: &TrainArgs, dir: &Path) -> Result<()> {
+    let log_file = dir.join(appl_teach::log::LOG_FILE);
+    let text = std::fs::read_to_string(&log_file).with_context(|| format!("cannot read {}", log_file.display()))?;
+    let first = text.lines().next().unwrap_or("");
+    let header: appl_teach::log::Header = serde_json::from_str(first)
+        .with_context(|| format!("{}: line 1 is not a session header", log_file.display()))?;
+    let mut hyper = crate::teach::teach_hyper(header.method);
+    hyper.scale = header.scale;
+    if let Some(p) = &args.hyper {
+        hyper = load_hyper(hyper, p, Hyper::validate)?;
+    }
+    let out = args.out.clone().unwrap_or_else(|| dir.join("offline"));
+    train_offline(args, hyper, header.library, &log_file, &out, &format!("session:{}", dir.display()))
+}
+
 /// `--from-samples`: fit the model to a recorded log.
 fn train_offline(
     args: &TrainArgs,
-    method: Method,
-    levels: Levels,
+    hyper: Hyper,
+    library: Vec<ParamSet>,
     log: &Path,
     out: &Path,
-    card_file: &Path,
+    source: &str,
 ) -> Result<()> {
+    let card_file = out.join("model.json");
     if card_file.exists() {
         bail!("{} already holds a model; choose another --out", out.display());
     }
-    let (library, hyper) = library_and_hyper(args, method, levels)?;
+    let (method, levels) = (hyper.method, hyper.levels);
     let text = std::fs::read_to_string(log).with_context(|| format!("cannot read {}", log.display()))?;
     let sets = (method == Method::Discrete).then_some(library.len());
     let lines = text.lines().count();
@@ -467,11 +497,11 @@ fn train_offline(
     let stats = appl_learn::train::fit(&hyper, &mut learner, &dataset, updates, args.seed)?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut card = new_card(args, model_name(method, levels), method, MethodHyper::Apple(hyper), library, 1);
-    card.worlds = format!("samples:{}", log.display());
+    card.worlds = source.to_string();
     card.progress = Progress { feedback: summary.samples as u64, updates, ..Progress::default() };
     card.budget = summary.samples as u64;
     card.wall_s = start.elapsed().as_secs_f64();
-    checkpoint::save(card_file, &card, learner.vars())?;
+    checkpoint::save(&card_file, &card, learner.vars())?;
     println!(
         "{}: {} samples ({} silent, {} other lines skipped), {} updates, final loss {:.4}; model in {}",
         card.name,

@@ -13,7 +13,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
+pub mod bars;
 pub mod chart;
+pub use bars::{BarChart, BarPanel, bars_to_file};
 pub use chart::{Chart, Panel, chart_to_file};
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");

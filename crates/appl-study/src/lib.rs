@@ -2,5 +2,6 @@
 //! traversal times (failures count with the time limit), and the share of worlds where a method
 //! is significantly better or worse than a baseline.
 
+pub mod claims;
 pub mod compare;
 pub mod stats;

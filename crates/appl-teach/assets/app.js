@@ -265,17 +265,26 @@ function pose() {
   return [a.pose[0] + u * (b.pose[0] - a.pose[0]), a.pose[1] + u * (b.pose[1] - a.pose[1]), a.pose[2] + u * dy];
 }
 
+// The world does not move: draw it once per size into an offscreen canvas.
+let layer = null;
+function worldLayer(info) {
+  if (layer && layer.width === canvas.width && layer.height === canvas.height && layer.info === info) return layer;
+  layer = document.createElement("canvas");
+  layer.width = canvas.width; layer.height = canvas.height; layer.info = info;
+  const c = layer.getContext("2d");
+  c.fillStyle = "#3b3b3b";
+  for (const [x, y, r] of info.obstacles) { c.beginPath(); c.arc(X(x), Y(y), Math.max(1, r * view.s), 0, 2 * Math.PI); c.fill(); }
+  c.strokeStyle = "#2ca02c"; c.lineWidth = 2;
+  c.beginPath(); c.arc(X(info.goal[0]), Y(info.goal[1]), info.success_radius * view.s, 0, 2 * Math.PI); c.stroke();
+  c.fillStyle = "#2ca02c"; c.font = `${12 * (window.devicePixelRatio || 1)}px system-ui`; c.fillText("goal", X(info.goal[0]) + 6, Y(info.goal[1]) - 6);
+  return layer;
+}
+
 function draw() {
   pollGamepad();
   ctx.clearRect(0, 0, canvas.width, canvas.height);
   const info = app.info, f = app.cur;
-  if (info) {
-    ctx.fillStyle = "#3b3b3b";
-    for (const [x, y, r] of info.obstacles) { ctx.beginPath(); ctx.arc(X(x), Y(y), Math.max(1, r * view.s), 0, 2 * Math.PI); ctx.fill(); }
-    ctx.strokeStyle = "#2ca02c"; ctx.lineWidth = 2;
-    ctx.beginPath(); ctx.arc(X(info.goal[0]), Y(info.goal[1]), info.success_radius * view.s, 0, 2 * Math.PI); ctx.stroke();
-    ctx.fillStyle = "#2ca02c"; ctx.font = `${12 * (window.devicePixelRatio || 1)}px system-ui`; ctx.fillText("goal", X(info.goal[0]) + 6, Y(info.goal[1]) - 6);
-  }
+  if (info) ctx.drawImage(worldLayer(info), 0, 0);
   if (f && info) {
     ctx.lineWidth = 4 * (window.devicePixelRatio || 1) * 0.6;
     for (let i = 1; i < app.trail.length; i++) {
@@ -299,7 +308,8 @@ function draw() {
     ctx.strokeStyle = "#fff"; ctx.lineWidth = 2; ctx.beginPath(); ctx.moveTo(0, 0); ctx.lineTo(0.3 * view.s, 0); ctx.stroke();
     ctx.restore();
     ctx.fillStyle = "#111"; ctx.font = `${13 * (window.devicePixelRatio || 1)}px system-ui`;
-    const who = f.state.startsWith("deploy") ? (f.state === "deploy_learned" ? "deploy: learned policy" : "deploy: Default DWA") : `trial ${f.trial}`;
+    const who = f.state.startsWith("deploy") ? (f.state === "deploy_learned" ? "deploy: learned policy" : "deploy: Default DWA")
+      : f.state === "between_trials" && app.lastEnded === "deploy" ? "deploy: Default DWA (ended)" : `trial ${f.trial}`;
     ctx.fillText(`${who} · ${fmt(f.traversal_s, 1)} s · v ${fmt(f.velocity[0])} m/s · ${app.speed}×`, 10, 20 * (window.devicePixelRatio || 1));
   }
   requestAnimationFrame(draw);

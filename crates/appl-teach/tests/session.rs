@@ -200,3 +200,23 @@ fn a_resumed_log_gives_back_its_samples_and_counters_and_drops_a_cut_off_last_li
     assert!(err.contains("line 4") && err.contains("session.jsonl"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn continuous_apple_can_be_taught_too() {
+    let h = Hyper { method: Method::Continuous, ..hyper() };
+    let cfg = SessionConfig { method: Method::Continuous, ..config(Mode::NegativeOnly) };
+    let learner = InlineLearner::new(h.learner(7, 5).unwrap(), h.clone(), 5);
+    let mut s = TeachSession::new(cfg, Box::new(learner), Resume::default()).unwrap();
+    s.start();
+    let events = drive(&mut s, 200, &[(57, Judgement::Bad)]);
+    let ls = labels(&events);
+    assert!(ls.iter().all(|l| l.set.is_none() && l.set_name == "apple-cont"), "continuous θ, not a library set");
+    assert_eq!(ls.iter().filter(|l| l.value == Some(Judgement::Bad)).count(), 1);
+    assert!(s.learner_status().updates > 0);
+    let (per_set, active) = s.predictions();
+    assert_eq!(per_set.len(), 7);
+    assert!(per_set.iter().chain([&active]).all(|p| (0.0..=1.0).contains(p)), "{per_set:?} {active}");
+    // Logged samples carry the applied θ in box coordinates.
+    let sample = events.iter().find_map(|e| if let Event::Sample(s) = e { Some(s.clone()) } else { None }).unwrap();
+    assert!(matches!(sample.action, appl_learn::record::LoggedAction::Theta(ref t) if t.len() == 8));
+}

@@ -40,32 +40,18 @@ fn parse_one_world(spec: &str) -> Result<World> {
 /// The built-in main job: Default DWA (θ1) through barn:0, outcome printed, drawing and trace in
 /// `appl-results/`.
 pub fn main_job() -> Result<()> {
-    let world = World::barn(0)?;
-    let params = crate::run::Chooser::Fixed(appl_nav::params::ParamSet::default_dwa());
-    let sim_cfg = SimConfig::default();
-    let seed = crate::run::run_seed(0, &world, 0);
-    let (line, trace) =
-        crate::run::run_one(&world, &sim_cfg, &appl_nav::move_base::NavConfig::default(), &params, seed, true)?;
-    let trace = trace.expect("trace requested");
-    let dir = crate::default_results_dir();
-    let (png, json) = (dir.join("run-barn-0.png"), dir.join("run-barn-0.trace.json"));
-    write_atomic(&json, &serde_json::to_vec(&trace)?)?;
-    draw(&world, Some(&trace), &png)?;
-    let r = &line.record;
-    let outcome = if r.success {
-        "reached the goal"
-    } else if r.collided {
-        "collided"
-    } else {
-        "timed out"
-    };
-    println!(
-        "{}: Default DWA (move_base + navfn + TrajectoryPlanner, θ1) {outcome} after {:.2} s, driving {:.2} m; BARN score {:.4}",
-        r.world, r.time_s, r.path_length_m, r.nav_metric
-    );
-    println!("drawing: {}\ntrace:   {}", png.display(), json.display());
-    println!("next: `appl run --world barn:test --runs 10` for the 50 test worlds, `appl --help` for everything");
-    Ok(())
+    crate::reproduce::reproduce(&crate::reproduce::ReproduceArgs {
+        profile: crate::reproduce::Profile::Quick,
+        out: None,
+        threads: None,
+        levels: "2,3,5,10,inf".into(),
+        apple_budget: None,
+        appli_budget: None,
+        applr_budget: None,
+        worlds: None,
+        runs: None,
+        seed: 0,
+    })
 }
 
 /// `appl params`: the parameter space as data.

@@ -6,6 +6,7 @@ mod commands;
 mod compare;
 mod curve;
 mod files;
+mod reproduce;
 mod run;
 mod teach;
 mod train;
@@ -14,8 +15,9 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 /// appl: adaptive planner parameter learning from evaluative feedback, on a fast BARN Jackal
-/// simulator. Without a subcommand it runs the main job on built-in defaults: the navigation
-/// stack with Default DWA (θ1) through BARN world 0, drawn into `appl-results/`.
+/// simulator. Without a subcommand it runs the main job on built-in defaults: `appl reproduce
+/// --profile quick`, the paper's simulated study in about 15 minutes, into
+/// `appl-results/reproduce-quick/`.
 #[derive(Parser)]
 #[command(name = "appl", version, about, long_about = None)]
 struct Cli {
@@ -48,6 +50,9 @@ enum Command {
     Scan(commands::ScanArgs),
     /// Draw a world (and a driven trace) as PNG or SVG.
     Render(commands::RenderArgs),
+    /// Reproduce the paper's simulated study: train every APPLE variant and the baselines, run
+    /// them on the test worlds, test world by world, draw Fig. 3 and check the paper's claims.
+    Reproduce(reproduce::ReproduceArgs),
     /// Compare a method's runs with a baseline's, world by world (Welch t-tests on traversal time).
     Compare(compare::CompareArgs),
     /// Measure the simulator's hot paths (single-threaded, release build).
@@ -64,6 +69,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         None => commands::main_job(),
+        Some(Command::Reproduce(args)) => reproduce::reproduce(&args),
         Some(Command::Simulate(args)) => commands::simulate(&args),
         Some(Command::Run(args)) => run::run(&args),
         Some(Command::Train(args)) => train::train(&args),

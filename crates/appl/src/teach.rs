@@ -18,8 +18,9 @@ use std::path::{Path, PathBuf};
 
 #[derive(Args)]
 pub struct TeachArgs {
-    /// The world to teach in (one world spec; default a BARN test world where Default DWA is slow).
-    #[arg(long, default_value = "barn:266")]
+    /// The world to teach in (one world spec). Default: a BARN test world where Default DWA is
+    /// slow and times out 3 runs in 10, while faster sets can get through in seconds.
+    #[arg(long, default_value = "barn:252")]
     pub world: String,
     /// Port on the address given by --bind (0: any free port).
     #[arg(long, default_value_t = 7878)]

@@ -1,0 +1,594 @@
+//! `appl reproduce`: the paper's simulated study in one command. Trains APPLE (disc. and cont.)
+//! at every feedback resolution and the baselines APPLI and APPLR on the training worlds, runs
+//! every method and Default on the test worlds with the same seeds per (world, run), compares
+//! them world by world (Welch t-tests, failures at the time limit) and writes runs.jsonl,
+//! summary.json, figure3.png/.svg and report.md.
+//!
+//! Resumable: a model whose checkpoint has its budget is not retrained, a partly trained one
+//! continues from its checkpoint, and runs already in runs.jsonl are not run again. Every file
+//! but runs.jsonl is written atomically; runs.jsonl is appended one whole line per run, and a
+//! line cut short by an interruption is removed on the next start.
+
+use crate::files::{with_atomic, write_atomic};
+use crate::run::{Chooser, RunLine, run_one, run_seed};
+use crate::train::TrainArgs;
+use anyhow::{Context, Result, bail};
+use appl_learn::checkpoint;
+use appl_nav::move_base::NavConfig;
+use appl_nav::params::ParamSet;
+use appl_study::claims::{self, ClaimCheck, ClaimVerdict};
+use appl_study::compare::{Comparison, RunTime, compare};
+use appl_world::World;
+use appl_world::spec::WorldSpec;
+use clap::{Args, ValueEnum};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Profile {
+    /// A smoke run of the whole study in about 15 minutes on 2 cores: small budgets, 10 test
+    /// worlds × 3 runs.
+    Quick,
+    /// The paper's budgets: 2.5 M feedback signals per APPLE model, 50 test worlds × 20 runs.
+    Paper,
+}
+
+#[derive(Args)]
+pub struct ReproduceArgs {
+    #[arg(long, value_enum, default_value = "quick")]
+    pub profile: Profile,
+    /// Output directory (default appl-results/reproduce-PROFILE).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Threads for training collectors and for the runs (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Feedback resolutions, comma-separated.
+    #[arg(long, default_value = "2,3,5,10,inf")]
+    pub levels: String,
+    /// Override the profile's feedback budget of each APPLE model.
+    #[arg(long)]
+    pub apple_budget: Option<u64>,
+    /// Override the profile's labelled-scan budget of APPLI.
+    #[arg(long)]
+    pub appli_budget: Option<u64>,
+    /// Override the profile's environment-step budget of APPLR.
+    #[arg(long)]
+    pub applr_budget: Option<u64>,
+    /// Override the profile's test worlds (a world spec).
+    #[arg(long)]
+    pub worlds: Option<String>,
+    /// Override the profile's runs per test world.
+    #[arg(long)]
+    pub runs: Option<u64>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// Everything the study depends on (saved in summary.json).
+#[derive(Clone, Debug, Serialize)]
+pub struct Plan {
+    pub profile: Profile,
+    pub levels: Vec<String>,
+    pub apple_budget: u64,
+    pub appli_budget: u64,
+    pub applr_budget: u64,
+    pub train_worlds: String,
+    pub test_worlds: String,
+    pub runs: u64,
+    pub seed: u64,
+    pub threads: usize,
+    pub time_limit_s: f64,
+    pub alpha: f64,
+}
+
+impl Plan {
+    fn new(args: &ReproduceArgs) -> Result<Plan> {
+        let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        if threads == 0 {
+            bail!("--threads must be at least 1");
+        }
+        let levels: Vec<String> = args.levels.split(',').map(|s| s.trim().to_string()).collect();
+        for l in &levels {
+            l.parse::<appl_learn::feedback::Levels>().map_err(anyhow::Error::msg).context("--levels")?;
+        }
+        if levels.iter().collect::<BTreeSet<_>>().len() != levels.len() {
+            bail!("--levels {}: a resolution is listed twice", args.levels);
+        }
+        let (apple, appli, applr, worlds, runs) = match args.profile {
+            // Test worlds: every fifth of the 50 (250, 255, …, 295).
+            Profile::Quick => (
+                1_000,
+                1_000,
+                2_500,
+                "barn:250,barn:255,barn:260,barn:265,barn:270,barn:275,barn:280,barn:285,barn:290,barn:295",
+                3,
+            ),
+            Profile::Paper => (2_500_000, 15_000, 2_500_000, "barn:test", 20),
+        };
+        let plan = Plan {
+            profile: args.profile,
+            levels,
+            apple_budget: args.apple_budget.unwrap_or(apple),
+            appli_budget: args.appli_budget.unwrap_or(appli),
+            applr_budget: args.applr_budget.unwrap_or(applr),
+            train_worlds: "barn:train".into(),
+            test_worlds: args.worlds.clone().unwrap_or_else(|| worlds.to_string()),
+            runs: args.runs.unwrap_or(runs),
+            seed: args.seed,
+            threads,
+            time_limit_s: 100.0,
+            alpha: 0.05,
+        };
+        for (name, v) in [
+            ("--apple-budget", plan.apple_budget),
+            ("--appli-budget", plan.appli_budget),
+            ("--applr-budget", plan.applr_budget),
+            ("--runs", plan.runs),
+        ] {
+            if v == 0 {
+                bail!("{name} must be at least 1");
+            }
+        }
+        Ok(plan)
+    }
+
+    /// The models to train: (name, --method, --levels, budget).
+    fn models(&self) -> Vec<(String, &'static str, String, u64)> {
+        let mut m = Vec::new();
+        for l in &self.levels {
+            m.push((claims::disc(l), "apple-disc", l.clone(), self.apple_budget));
+            m.push((claims::cont(l), "apple-cont", l.clone(), self.apple_budget));
+        }
+        m.push(("appli".into(), "appli", "3".into(), self.appli_budget));
+        m.push(("applr".into(), "applr", "3".into(), self.applr_budget));
+        m
+    }
+}
+
+/// One model's training, for the report.
+#[derive(Clone, Debug, Serialize)]
+pub struct Trained {
+    pub name: String,
+    pub budget: u64,
+    pub progress: u64,
+    pub episodes: u64,
+    pub wall_s: f64,
+    /// Trained (or continued) by this invocation, rather than found finished.
+    pub trained_now: bool,
+}
+
+/// A method's aggregate over its test runs.
+#[derive(Clone, Debug, Serialize)]
+pub struct MethodSummary {
+    pub method: String,
+    pub runs: usize,
+    pub success_rate: f64,
+    pub collision_rate: f64,
+    pub timeout_rate: f64,
+    pub mean_time_success_s: f64,
+    pub mean_time_fail_as_limit_s: f64,
+    pub mean_score: f64,
+}
+
+pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
+    let plan = Plan::new(args)?;
+    let profile = match plan.profile {
+        Profile::Quick => "quick",
+        Profile::Paper => "paper",
+    };
+    let dir = args.out.clone().unwrap_or_else(|| crate::default_results_dir().join(format!("reproduce-{profile}")));
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let started = Instant::now();
+    println!(
+        "reproducing the simulated study ({profile} profile) in {}: {} APPLE models × {} feedback, APPLI {} scans, APPLR {} steps, {} test runs per method",
+        dir.display(),
+        2 * plan.levels.len(),
+        plan.apple_budget,
+        plan.appli_budget,
+        plan.applr_budget,
+        plan.runs * plan.test_worlds.parse::<WorldSpec>()?.load()?.len() as u64
+    );
+
+    // Stage 1: models.
+    let mut trained = Vec::new();
+    let models = plan.models();
+    for (i, (name, method, levels, budget)) in models.iter().enumerate() {
+        let out = dir.join("models").join(name);
+        let card_file = out.join("model.json");
+        let done = card_file.exists().then(|| checkpoint::load(&card_file)).transpose()?;
+        if let Some(l) = &done
+            && l.card.progress.feedback >= *budget
+        {
+            println!(
+                "[{}/{}] {name}: trained ({} of {budget}), skipping",
+                i + 1,
+                models.len(),
+                l.card.progress.feedback
+            );
+            trained.push(trained_of(name, *budget, l, false));
+            continue;
+        }
+        println!(
+            "[{}/{}] {name}: training to {budget}{}",
+            i + 1,
+            models.len(),
+            if done.is_some() { " (continuing its checkpoint)" } else { "" }
+        );
+        let train_args = TrainArgs {
+            method: method.to_string(),
+            levels: levels.clone(),
+            feedback: Some(*budget),
+            seed: plan.seed,
+            out: Some(out.clone()),
+            world: plan.train_worlds.clone(),
+            library: None,
+            hyper: None,
+            threads: Some(plan.threads),
+            resume: done.is_some(),
+            checkpoint_every: None,
+            noise: crate::commands::Switch::On,
+            nav_config: None,
+            quiet: false,
+            from_samples: None,
+            from_session: None,
+            updates: None,
+        };
+        crate::train::train(&train_args).with_context(|| format!("training {name}"))?;
+        let l = checkpoint::load(&card_file)?;
+        trained.push(trained_of(name, *budget, &l, true));
+    }
+
+    // Stage 2: runs.
+    let worlds = plan.test_worlds.parse::<WorldSpec>()?.load()?;
+    let runs_file = dir.join("runs.jsonl");
+    let mut done = read_runs(&runs_file)?;
+    let mut methods: Vec<(String, Chooser)> = vec![("theta1".into(), Chooser::Fixed(ParamSet::default_dwa()))];
+    for (name, ..) in &models {
+        methods.push((name.clone(), Chooser::load_policy(&dir.join("models").join(name))?));
+    }
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&runs_file)
+        .with_context(|| format!("cannot open {}", runs_file.display()))?;
+    let sim = crate::commands::sim_config(crate::commands::Switch::On);
+    let nav = NavConfig::default();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(plan.threads).build()?;
+    let mut run_wall: BTreeMap<String, f64> = BTreeMap::new();
+    for (i, (name, chooser)) in methods.iter().enumerate() {
+        let todo: Vec<(usize, u64)> = (0..worlds.len())
+            .flat_map(|w| (0..plan.runs).map(move |r| (w, r)))
+            .filter(|&(w, r)| !done.contains_key(&(name.clone(), worlds[w].name.clone(), r)))
+            .collect();
+        let total = worlds.len() as u64 * plan.runs;
+        if todo.is_empty() {
+            println!("[{}/{}] runs of {name}: {total} done, skipping", i + 1, methods.len());
+            continue;
+        }
+        println!("[{}/{}] runs of {name}: {} to do of {total}", i + 1, methods.len(), todo.len());
+        let bar = crate::train::progress_bar(false, total, "runs");
+        bar.set_position(total - todo.len() as u64);
+        let t0 = Instant::now();
+        let (tx, rx) = std::sync::mpsc::channel::<Result<RunLine>>();
+        let mut failure = None;
+        std::thread::scope(|scope| {
+            let (todo, worlds, sim, nav, pool) = (&todo, &worlds, &sim, &nav, &pool);
+            scope.spawn(move || {
+                pool.install(|| {
+                    todo.par_iter().for_each_with(tx, |tx, &(w, r)| {
+                        let world: &World = &worlds[w];
+                        let line = run_one(world, sim, nav, chooser, run_seed(plan.seed, world, r), false).map(
+                            |(mut l, _)| {
+                                l.run = r;
+                                l
+                            },
+                        );
+                        let _ = tx.send(line);
+                    })
+                })
+            });
+            for line in rx {
+                match line.and_then(|l| {
+                    let text = serde_json::to_string(&l)?;
+                    file.write_all(format!("{text}\n").as_bytes())?;
+                    Ok(l)
+                }) {
+                    Ok(l) => {
+                        bar.inc(1);
+                        done.insert((l.method.clone(), l.record.world.clone(), l.run), value_of(&l));
+                    }
+                    Err(e) => {
+                        failure.get_or_insert(e);
+                    }
+                }
+            }
+        });
+        bar.finish();
+        if let Some(e) = failure {
+            return Err(e.context(format!("runs of {name}")));
+        }
+        file.sync_data().ok();
+        *run_wall.entry(name.clone()).or_default() += t0.elapsed().as_secs_f64();
+    }
+
+    // Stage 3: statistics, figure, report.
+    let wanted: BTreeSet<String> = worlds.iter().map(|w| w.name.clone()).collect();
+    let by_method = |m: &str| -> Vec<RunTime> {
+        done.iter()
+            .filter(|((method, world, r), _)| method == m && wanted.contains(world) && *r < plan.runs)
+            .map(|((_, world, _), v)| RunTime { world: world.clone(), success: v.success, time_s: v.time_s })
+            .collect()
+    };
+    let mut comparisons: BTreeMap<(String, String), Comparison> = BTreeMap::new();
+    for (a, b) in claims::pairs(&plan.levels) {
+        let c = compare(&by_method(&a), &by_method(&b), plan.time_limit_s, plan.alpha).map_err(anyhow::Error::msg)?;
+        comparisons.insert((a, b), c);
+    }
+    let get =
+        |a: &str, b: &str| comparisons.get(&(a.to_string(), b.to_string())).cloned().filter(|c| !c.worlds.is_empty());
+    let checks = claims::check(&plan.levels, &get);
+    let summaries: Vec<MethodSummary> = methods.iter().map(|(m, _)| summary_of(m, &done, &wanted, plan.runs)).collect();
+    let figure = fig3(&plan, &get);
+    for ext in ["png", "svg"] {
+        let path = dir.join(format!("figure3.{ext}"));
+        with_atomic(&path, |tmp| appl_render::bars_to_file(&figure, tmp).map_err(Into::into))?;
+    }
+    let wall_s = started.elapsed().as_secs_f64();
+    let summary = serde_json::json!({
+        "plan": plan,
+        "models": trained,
+        "methods": summaries,
+        "run_wall_s": run_wall,
+        "comparisons": comparisons.iter().map(|((a, b), c)| serde_json::json!({"method": a, "baseline": b, "better": c.better, "worse": c.worse, "worlds": c.worlds})).collect::<Vec<_>>(),
+        "claims": checks,
+        "wall_s_this_invocation": wall_s,
+    });
+    write_atomic(&dir.join("summary.json"), &serde_json::to_vec_pretty(&summary)?)?;
+    let report = report(&plan, &trained, &summaries, &get, &checks, &run_wall, wall_s);
+    write_atomic(&dir.join("report.md"), report.as_bytes())?;
+    let reproduced = checks.iter().filter(|c| c.verdict == ClaimVerdict::Reproduced).count();
+    println!(
+        "done in {:.1} min: {reproduced} of {} claims reproduced; report: {}",
+        wall_s / 60.0,
+        checks.len(),
+        dir.join("report.md").display()
+    );
+    Ok(())
+}
+
+fn trained_of(name: &str, budget: u64, l: &checkpoint::Loaded, now: bool) -> Trained {
+    Trained {
+        name: name.into(),
+        budget,
+        progress: l.card.progress.feedback,
+        episodes: l.card.progress.episodes,
+        wall_s: l.card.wall_s,
+        trained_now: now,
+    }
+}
+
+/// What the study keeps of a run.
+#[derive(Clone, Debug)]
+struct RunValue {
+    success: bool,
+    collided: bool,
+    timeout: bool,
+    time_s: f64,
+    score: f64,
+}
+
+fn value_of(l: &RunLine) -> RunValue {
+    RunValue {
+        success: l.record.success,
+        collided: l.record.collided,
+        timeout: l.record.timeout,
+        time_s: l.record.time_s,
+        score: l.record.nav_metric,
+    }
+}
+
+type Runs = BTreeMap<(String, String, u64), RunValue>;
+
+/// The runs already in `runs.jsonl`; a partial last line (an interrupted write) is cut off.
+fn read_runs(path: &Path) -> Result<Runs> {
+    let mut runs = Runs::new();
+    let Ok(bytes) = std::fs::read(path) else { return Ok(runs) };
+    let whole = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    if whole < bytes.len() {
+        eprintln!(
+            "note: {}: removing a partial last line ({} bytes) left by an interruption",
+            path.display(),
+            bytes.len() - whole
+        );
+        let f = std::fs::OpenOptions::new().write(true).open(path)?;
+        f.set_len(whole as u64)?;
+    }
+    let text = std::str::from_utf8(&bytes[..whole]).with_context(|| format!("{}: not UTF-8", path.display()))?;
+    for (i, line) in text.lines().enumerate() {
+        let at = || format!("{} line {}", path.display(), i + 1);
+        let v: serde_json::Value = serde_json::from_str(line).with_context(at)?;
+        let s = |k: &str| v[k].as_str().map(String::from).with_context(|| format!("{}: no `{k}`", at()));
+        let b = |k: &str| v[k].as_bool().with_context(|| format!("{}: no `{k}`", at()));
+        let f = |k: &str| v[k].as_f64().with_context(|| format!("{}: no `{k}`", at()));
+        let run = v["run"].as_u64().with_context(|| format!("{}: no `run`", at()))?;
+        runs.insert(
+            (s("method")?, s("world")?, run),
+            RunValue {
+                success: b("success")?,
+                collided: b("collided")?,
+                timeout: b("timeout")?,
+                time_s: f("time_s")?,
+                score: f("nav_metric")?,
+            },
+        );
+    }
+    Ok(runs)
+}
+
+fn summary_of(method: &str, runs: &Runs, worlds: &BTreeSet<String>, per_world: u64) -> MethodSummary {
+    let v: Vec<&RunValue> = runs
+        .iter()
+        .filter(|((m, w, r), _)| m == method && worlds.contains(w) && *r < per_world)
+        .map(|(_, v)| v)
+        .collect();
+    let n = v.len().max(1) as f64;
+    let ok: Vec<&&RunValue> = v.iter().filter(|r| r.success).collect();
+    MethodSummary {
+        method: method.into(),
+        runs: v.len(),
+        success_rate: ok.len() as f64 / n,
+        collision_rate: v.iter().filter(|r| r.collided).count() as f64 / n,
+        timeout_rate: v.iter().filter(|r| r.timeout).count() as f64 / n,
+        mean_time_success_s: ok.iter().map(|r| r.time_s).sum::<f64>() / ok.len().max(1) as f64,
+        mean_time_fail_as_limit_s: v.iter().map(|r| if r.success { r.time_s } else { 100.0 }).sum::<f64>() / n,
+        mean_score: v.iter().map(|r| r.score).sum::<f64>() / n,
+    }
+}
+
+fn level_name(l: &str) -> String {
+    if l == "inf" { "∞".into() } else { l.into() }
+}
+
+fn fig3(plan: &Plan, get: &dyn Fn(&str, &str) -> Option<Comparison>) -> appl_render::BarChart {
+    let panel = |title: &str, family: fn(&str) -> String| appl_render::BarPanel {
+        title: title.into(),
+        groups: plan.levels.iter().map(|l| level_name(l)).collect(),
+        series: claims::BASELINES
+            .iter()
+            .map(|(b, shown)| {
+                let v = plan
+                    .levels
+                    .iter()
+                    .map(|l| get(&family(l), b).map_or((f64::NAN, f64::NAN), |c| (c.better, c.worse)))
+                    .collect();
+                (format!("vs {shown}"), v)
+            })
+            .collect(),
+    };
+    appl_render::BarChart {
+        title: format!(
+            "APPLE vs baselines: test worlds where APPLE is significantly better (up) / worse (down), p < {}",
+            plan.alpha
+        ),
+        panels: vec![panel("APPLE (disc.)", claims::disc), panel("APPLE (cont.)", claims::cont)],
+    }
+}
+
+fn report(
+    plan: &Plan,
+    trained: &[Trained],
+    summaries: &[MethodSummary],
+    get: &dyn Fn(&str, &str) -> Option<Comparison>,
+    checks: &[ClaimCheck],
+    run_wall: &BTreeMap<String, f64>,
+    wall_s: f64,
+) -> String {
+    let mut r = String::new();
+    let profile = match plan.profile {
+        Profile::Quick => "quick",
+        Profile::Paper => "paper",
+    };
+    r += "# Reproducing APPLE's simulated study\n\n";
+    r += "Wang, Xiao, Warnell, Stone, *APPLE: Adaptive Planner Parameter Learning from Evaluative Feedback*, RA-L 2021, section \"Simulated Experiments\" and Fig. 3, re-run with `appl reproduce`.\n\n";
+    r += "## What was run\n\n";
+    r += &format!(
+        "- Profile **{profile}**{}.\n",
+        match plan.profile {
+            Profile::Quick =>
+                " — a smoke run of the whole pipeline with budgets far below the paper's; its numbers say little about the paper's claims",
+            Profile::Paper => " — the paper's budgets",
+        }
+    );
+    r += &format!(
+        "- Training on the 250 BARN training worlds (`{}`), seed {}, {} threads: APPLE (disc.) and APPLE (cont.) at feedback resolutions {} with **{} feedback signals each** (paper: 2.5 M); APPLI with {} labelled context scans; APPLR with {} environment steps of 1 s.\n",
+        plan.train_worlds,
+        plan.seed,
+        plan.threads,
+        plan.levels.iter().map(|l| level_name(l)).collect::<Vec<_>>().join(", "),
+        plan.apple_budget,
+        plan.appli_budget,
+        plan.applr_budget
+    );
+    r += &format!(
+        "- Feedback: the oracle e = v·cos(g) at 1 Hz, read when each 1 s period ends, split into L equal bins over [0, 2] m/s (∞ = the value itself); parameters re-chosen at 1 Hz.\n- Evaluation: every method and Default DWA (θ1) on `{}` × **{} runs** each (paper: the 50 test worlds × 20), run r in world w with the same seed for every method, no exploration.\n",
+        plan.test_worlds, plan.runs
+    );
+    r += &format!(
+        "- Statistics: per test world, a two-sided Welch t-test on traversal time with every failed run (collision or timeout) counted as {} s; significant at p < {}. A share is the percentage of compared test worlds.\n",
+        plan.time_limit_s, plan.alpha
+    );
+    r += &format!(
+        "- Wall time of this invocation: {:.1} min (earlier invocations' training is in the table below).\n\n",
+        wall_s / 60.0
+    );
+    r += "## Training\n\n| model | budget | trained | episodes | wall time |\n|---|---|---|---|---|\n";
+    for t in trained {
+        r += &format!(
+            "| {} | {} | {} | {} | {:.1} min{} |\n",
+            t.name,
+            t.budget,
+            t.progress,
+            t.episodes,
+            t.wall_s / 60.0,
+            if t.trained_now { "" } else { " (earlier)" }
+        );
+    }
+    r += "\n## Test runs\n\n| method | runs | success | collision | timeout | mean time (successes) | mean time (failures = 100 s) | BARN score | wall time of the runs |\n|---|---|---|---|---|---|---|---|---|\n";
+    for s in summaries {
+        let name = if s.method == "theta1" { "Default DWA (θ1)".to_string() } else { s.method.clone() };
+        r += &format!(
+            "| {} | {} | {:.1} % | {:.1} % | {:.1} % | {} | {:.2} s | {:.3} | {} |\n",
+            name,
+            s.runs,
+            100.0 * s.success_rate,
+            100.0 * s.collision_rate,
+            100.0 * s.timeout_rate,
+            if s.success_rate > 0.0 { format!("{:.2} s", s.mean_time_success_s) } else { "—".into() },
+            s.mean_time_fail_as_limit_s,
+            s.mean_score,
+            run_wall.get(&s.method).map_or("(earlier)".into(), |w| format!("{:.1} min", w / 60.0))
+        );
+    }
+    r += "\n## Fig. 3: APPLE against the baselines\n\nShare of test worlds where APPLE is significantly better / worse (p < 0.05).\n\n![Fig. 3](figure3.png)\n\n";
+    for (title, family) in [("APPLE (disc.)", claims::disc as fn(&str) -> String), ("APPLE (cont.)", claims::cont)] {
+        r += &format!("**{title}**\n\n| levels |");
+        for (_, b) in claims::BASELINES {
+            r += &format!(" vs {b} (better / worse) |");
+        }
+        r += "\n|---|---|---|---|\n";
+        for l in &plan.levels {
+            r += &format!("| {} |", level_name(l));
+            for (b, _) in claims::BASELINES {
+                r += &match get(&family(l), b) {
+                    Some(c) => format!(" {:.0} % / {:.0} % |", 100.0 * c.better, 100.0 * c.worse),
+                    None => " — |".into(),
+                };
+            }
+            r += "\n";
+        }
+        r += "\n";
+    }
+    r += "## The paper's claims\n\n| claim (paper) | our test | measured | verdict |\n|---|---|---|---|\n";
+    for c in checks {
+        let v = match c.verdict {
+            ClaimVerdict::Reproduced => "**reproduced**",
+            ClaimVerdict::NotReproduced => "**not reproduced**",
+            ClaimVerdict::NotTested => "not tested",
+        };
+        r += &format!(
+            "| {} | {} | {} | {} |\n",
+            c.paper,
+            c.test,
+            if c.numbers.is_empty() { "—" } else { &c.numbers },
+            v
+        );
+    }
+    r += "\n## Files\n\n- `runs.jsonl`: every test run (method, world, run, seed, outcome, time, path length, BARN score, planner counters).\n- `summary.json`: the plan, training counters, per-method aggregates, every per-world comparison and the claims.\n- `figure3.png` / `.svg`: the figure above. `models/*/`: each model (`appl run --policy DIR` deploys it) with its learning curve.\n";
+    r
+}

@@ -46,8 +46,8 @@ pub struct Header {
 /// Why a log cannot be used; names the file and line.
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
-    #[error("{file}: {source}")]
-    Io { file: PathBuf, source: std::io::Error },
+    #[error("{file}: {error}")]
+    Io { file: PathBuf, error: std::io::Error },
     #[error("{file}: line {line}: {message}")]
     Line { file: PathBuf, line: usize, message: String },
 }
@@ -62,7 +62,7 @@ impl SessionLog {
     /// A new log in `dir` (which must not hold one), starting with `header`.
     pub fn create(dir: &Path, header: &Header) -> Result<SessionLog, LogError> {
         let path = dir.join(LOG_FILE);
-        let io = |source| LogError::Io { file: path.clone(), source };
+        let io = |error| LogError::Io { file: path.clone(), error };
         std::fs::create_dir_all(dir).map_err(io)?;
         let file = OpenOptions::new().write(true).create_new(true).open(&path).map_err(io)?;
         let mut log = SessionLog { file, path };
@@ -73,10 +73,8 @@ impl SessionLog {
     /// Opens an existing log for appending (after [`read`] has checked it).
     pub fn reopen(dir: &Path) -> Result<SessionLog, LogError> {
         let path = dir.join(LOG_FILE);
-        let file = OpenOptions::new()
-            .append(true)
-            .open(&path)
-            .map_err(|source| LogError::Io { file: path.clone(), source })?;
+        let file =
+            OpenOptions::new().append(true).open(&path).map_err(|error| LogError::Io { file: path.clone(), error })?;
         Ok(SessionLog { file, path })
     }
 
@@ -88,7 +86,7 @@ impl SessionLog {
     pub fn append(&mut self, value: &impl Serialize) -> Result<(), LogError> {
         let mut line = serde_json::to_vec(value).expect("log lines serialise");
         line.push(b'\n');
-        self.file.write_all(&line).map_err(|source| LogError::Io { file: self.path.clone(), source })
+        self.file.write_all(&line).map_err(|error| LogError::Io { file: self.path.clone(), error })
     }
 
     /// The log line of a session event (labels, samples, trials, deployments; state changes
@@ -110,7 +108,7 @@ impl SessionLog {
 
     /// Forces what was appended to disk (at trial ends and saves).
     pub fn sync(&mut self) -> Result<(), LogError> {
-        self.file.sync_data().map_err(|source| LogError::Io { file: self.path.clone(), source })
+        self.file.sync_data().map_err(|error| LogError::Io { file: self.path.clone(), error })
     }
 }
 
@@ -127,7 +125,7 @@ pub struct Recovered {
 /// so appending goes on from a whole line; any other bad line is an error.
 pub fn read(dir: &Path) -> Result<Recovered, LogError> {
     let path = dir.join(LOG_FILE);
-    let io = |source| LogError::Io { file: path.clone(), source };
+    let io = |error| LogError::Io { file: path.clone(), error };
     let bytes = std::fs::read(&path).map_err(io)?;
     let whole = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
     let dropped_tail = bytes.len() - whole;

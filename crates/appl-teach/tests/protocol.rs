@@ -304,3 +304,34 @@ async fn a_hidden_page_or_a_stopped_heartbeat_pauses_the_robot_and_makes_no_labe
     assert_eq!(s["reason"], "the page stopped sending its heartbeat");
     assert!(log_lines(&dir).iter().any(|l| l["kind"] == "event" && l["what"] == "pause"));
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn losing_focus_or_the_gamepad_pauses_too_and_explicit_mode_does_not_pause() {
+    let dir = temp_dir("focus");
+    let addr = start_server(&dir, 2.0).await;
+    let mut c = Client::connect(&addr).await;
+    c.of_type("hello").await;
+    for (focused, gamepad, reason) in
+        [(false, "none", "the page lost focus"), (true, "disconnected", "the gamepad disconnected")]
+    {
+        c.beating = true;
+        c.attention(true).await;
+        c.send(json!({"type": "control", "action": "start"})).await;
+        c.until("teaching", |v| v["type"] == "state" && v["state"] == "teaching").await;
+        c.beating = false;
+        c.send(json!({"type": "attention", "visible": true, "focused": focused, "gamepad": gamepad})).await;
+        let s = c.until("a pause", |v| v["type"] == "state" && v["state"] == "paused").await;
+        assert_eq!(s["reason"], reason);
+    }
+    // Explicit mode: silence is no label, so nobody watching does not pause the robot.
+    c.beating = true;
+    c.send(json!({"type": "mode", "value": "explicit"})).await;
+    c.attention(true).await;
+    c.send(json!({"type": "control", "action": "start"})).await;
+    c.until("teaching", |v| v["type"] == "state" && v["state"] == "teaching").await;
+    c.beating = false;
+    c.send(json!({"type": "attention", "visible": false, "focused": false, "gamepad": "none"})).await;
+    let f = c.of_type("frame").await["tick"].as_u64().unwrap();
+    // 3 s of wall time at 2×: past the heartbeat timeout as well.
+    c.until("frames go on", |v| v["type"] == "frame" && v["tick"].as_u64().unwrap() > f + 120).await;
+}

@@ -31,8 +31,8 @@ use std::time::Instant;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Profile {
-    /// A smoke run of the whole study in about 15 minutes on 2 cores: small budgets, 10 test
-    /// worlds × 3 runs.
+    /// A smoke run of the whole study in under 15 minutes on 2 cores: small budgets, 8 test
+    /// worlds × 2 runs.
     Quick,
     /// The paper's budgets: 2.5 M feedback signals per APPLE model, 50 test worlds × 20 runs.
     Paper,
@@ -101,14 +101,10 @@ impl Plan {
             bail!("--levels {}: a resolution is listed twice", args.levels);
         }
         let (apple, appli, applr, worlds, runs) = match args.profile {
-            // Test worlds: every fifth of the 50 (250, 255, …, 295).
-            Profile::Quick => (
-                1_000,
-                1_000,
-                2_500,
-                "barn:250,barn:255,barn:260,barn:265,barn:270,barn:275,barn:280,barn:285,barn:290,barn:295",
-                3,
-            ),
+            // Test worlds: every sixth of the 50 (250, 256, …, 292).
+            Profile::Quick => {
+                (1_000, 1_000, 2_500, "barn:250,barn:256,barn:262,barn:268,barn:274,barn:280,barn:286,barn:292", 2)
+            }
             Profile::Paper => (2_500_000, 15_000, 2_500_000, "barn:test", 20),
         };
         let plan = Plan {
@@ -260,35 +256,39 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let sim = crate::commands::sim_config(crate::commands::Switch::On);
     let nav = NavConfig::default();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(plan.threads).build()?;
-    let mut run_wall: BTreeMap<String, f64> = BTreeMap::new();
-    for (i, (name, chooser)) in methods.iter().enumerate() {
-        let todo: Vec<(usize, u64)> = (0..worlds.len())
-            .flat_map(|w| (0..plan.runs).map(move |r| (w, r)))
-            .filter(|&(w, r)| !done.contains_key(&(name.clone(), worlds[w].name.clone(), r)))
-            .collect();
-        let total = worlds.len() as u64 * plan.runs;
-        if todo.is_empty() {
-            println!("[{}/{}] runs of {name}: {total} done, skipping", i + 1, methods.len());
-            continue;
-        }
-        println!("[{}/{}] runs of {name}: {} to do of {total}", i + 1, methods.len(), todo.len());
+    // One pass over every method's missing runs, so no core idles between methods.
+    let todo: Vec<(usize, usize, u64)> = (0..methods.len())
+        .flat_map(|m| (0..worlds.len()).flat_map(move |w| (0..plan.runs).map(move |r| (m, w, r))))
+        .filter(|&(m, w, r)| !done.contains_key(&(methods[m].0.clone(), worlds[w].name.clone(), r)))
+        .collect();
+    let total = (methods.len() * worlds.len()) as u64 * plan.runs;
+    let runs_started = Instant::now();
+    if todo.is_empty() {
+        println!("runs: all {total} done, skipping");
+    } else {
+        println!(
+            "runs: {} to do of {total} ({} methods × {} worlds × {} runs)",
+            todo.len(),
+            methods.len(),
+            worlds.len(),
+            plan.runs
+        );
         let bar = crate::train::progress_bar(false, total, "runs");
         bar.set_position(total - todo.len() as u64);
-        let t0 = Instant::now();
         let (tx, rx) = std::sync::mpsc::channel::<Result<RunLine>>();
         let mut failure = None;
         std::thread::scope(|scope| {
-            let (todo, worlds, sim, nav, pool) = (&todo, &worlds, &sim, &nav, &pool);
+            let (todo, worlds, sim, nav, pool, methods) = (&todo, &worlds, &sim, &nav, &pool, &methods);
             scope.spawn(move || {
                 pool.install(|| {
-                    todo.par_iter().for_each_with(tx, |tx, &(w, r)| {
+                    todo.par_iter().for_each_with(tx, |tx, &(m, w, r)| {
                         let world: &World = &worlds[w];
-                        let line = run_one(world, sim, nav, chooser, run_seed(plan.seed, world, r), false).map(
-                            |(mut l, _)| {
+                        let line = run_one(world, sim, nav, &methods[m].1, run_seed(plan.seed, world, r), false)
+                            .map(|(mut l, _)| {
                                 l.run = r;
                                 l
-                            },
-                        );
+                            })
+                            .with_context(|| format!("a run of {}", methods[m].0));
                         let _ = tx.send(line);
                     })
                 })
@@ -301,6 +301,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
                 }) {
                     Ok(l) => {
                         bar.inc(1);
+                        bar.set_message(format!("{} {} run {}", l.method, l.record.world, l.run));
                         done.insert((l.method.clone(), l.record.world.clone(), l.run), value_of(&l));
                     }
                     Err(e) => {
@@ -310,12 +311,12 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             }
         });
         bar.finish();
-        if let Some(e) = failure {
-            return Err(e.context(format!("runs of {name}")));
-        }
         file.sync_data().ok();
-        *run_wall.entry(name.clone()).or_default() += t0.elapsed().as_secs_f64();
+        if let Some(e) = failure {
+            return Err(e);
+        }
     }
+    let runs_wall_s = runs_started.elapsed().as_secs_f64();
 
     // Stage 3: statistics, figure, report.
     let wanted: BTreeSet<String> = worlds.iter().map(|w| w.name.clone()).collect();
@@ -344,13 +345,13 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         "plan": plan,
         "models": trained,
         "methods": summaries,
-        "run_wall_s": run_wall,
+        "runs_wall_s_this_invocation": runs_wall_s,
         "comparisons": comparisons.iter().map(|((a, b), c)| serde_json::json!({"method": a, "baseline": b, "better": c.better, "worse": c.worse, "worlds": c.worlds})).collect::<Vec<_>>(),
         "claims": checks,
         "wall_s_this_invocation": wall_s,
     });
     write_atomic(&dir.join("summary.json"), &serde_json::to_vec_pretty(&summary)?)?;
-    let report = report(&plan, &trained, &summaries, &get, &checks, &run_wall, wall_s);
+    let report = report(&plan, &trained, &summaries, &get, &checks, runs_wall_s, wall_s);
     write_atomic(&dir.join("report.md"), report.as_bytes())?;
     let reproduced = checks.iter().filter(|c| c.verdict == ClaimVerdict::Reproduced).count();
     println!(
@@ -486,7 +487,7 @@ fn report(
     summaries: &[MethodSummary],
     get: &dyn Fn(&str, &str) -> Option<Comparison>,
     checks: &[ClaimCheck],
-    run_wall: &BTreeMap<String, f64>,
+    runs_wall_s: f64,
     wall_s: f64,
 ) -> String {
     let mut r = String::new();
@@ -524,8 +525,9 @@ fn report(
         plan.time_limit_s, plan.alpha
     );
     r += &format!(
-        "- Wall time of this invocation: {:.1} min (earlier invocations' training is in the table below).\n\n",
-        wall_s / 60.0
+        "- Wall time of this invocation: {:.1} min, of which the test runs took {:.1} min (each model's training wall time, earlier invocations' included, is in the table below).\n\n",
+        wall_s / 60.0,
+        runs_wall_s / 60.0
     );
     r += "## Training\n\n| model | budget | trained | episodes | wall time |\n|---|---|---|---|---|\n";
     for t in trained {
@@ -539,11 +541,11 @@ fn report(
             if t.trained_now { "" } else { " (earlier)" }
         );
     }
-    r += "\n## Test runs\n\n| method | runs | success | collision | timeout | mean time (successes) | mean time (failures = 100 s) | BARN score | wall time of the runs |\n|---|---|---|---|---|---|---|---|---|\n";
+    r += "\n## Test runs\n\n| method | runs | success | collision | timeout | mean time (successes) | mean time (failures = 100 s) | BARN score |\n|---|---|---|---|---|---|---|---|\n";
     for s in summaries {
         let name = if s.method == "theta1" { "Default DWA (θ1)".to_string() } else { s.method.clone() };
         r += &format!(
-            "| {} | {} | {:.1} % | {:.1} % | {:.1} % | {} | {:.2} s | {:.3} | {} |\n",
+            "| {} | {} | {:.1} % | {:.1} % | {:.1} % | {} | {:.2} s | {:.3} |\n",
             name,
             s.runs,
             100.0 * s.success_rate,
@@ -552,7 +554,6 @@ fn report(
             if s.success_rate > 0.0 { format!("{:.2} s", s.mean_time_success_s) } else { "—".into() },
             s.mean_time_fail_as_limit_s,
             s.mean_score,
-            run_wall.get(&s.method).map_or("(earlier)".into(), |w| format!("{:.1} min", w / 60.0))
         );
     }
     r += "\n## Fig. 3: APPLE against the baselines\n\nShare of test worlds where APPLE is significantly better / worse (p < 0.05).\n\n![Fig. 3](figure3.png)\n\n";

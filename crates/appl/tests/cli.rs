@@ -549,3 +549,50 @@ fn compare_counts_significantly_better_worlds_and_names_bad_lines() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn train_from_session_retrains_offline_with_the_sessions_library_and_two_levels() {
+    let dir = temp_dir("from-session");
+    let header = serde_json::json!({
+        "kind": "session", "version": 1, "world": "barn:0", "method": "apple-disc", "mode": "negative-only",
+        "explore_rate": 0.3, "seed": 0, "scale": {"min": 0.0, "max": 2.0},
+        "library": [
+            {"name": "theta1", "values": [0.5, 1.57, 6.0, 20.0, 0.1, 0.75, 1.0, 0.3]},
+            {"name": "fast", "values": [1.5, 1.57, 12.0, 20.0, 0.1, 0.75, 1.0, 0.3]},
+        ],
+    });
+    let mut lines = vec![header.to_string()];
+    for i in 0..120u64 {
+        let set = (i % 2) as u16;
+        lines.push(r#"{"kind":"feedback","seq":1,"tick":5,"window":0,"value":"bad","source":"key","counted":true,"trial":1,"wall_s":1.0}"#.into());
+        lines.push(sample_line(1, i as f64 * 0.5, 3000, set, Some(if set == 1 { 1.5 } else { 0.5 })));
+    }
+    std::fs::write(dir.join("session.jsonl"), lines.join("\n") + "\n").unwrap();
+    let o = appl(&["train", "--from-session", dir.to_str().unwrap(), "--updates", "200"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("apple-disc-l2: 120 samples"), "{}", stdout(&o));
+    let card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("offline/model.json")).unwrap()).unwrap();
+    assert_eq!(card["library"][1]["name"], "fast", "the session's library, not θ1…θ7");
+    assert_eq!(card["hyper"]["levels"], serde_json::json!({"discrete": 2}));
+    assert_eq!(card["worlds"], format!("session:{}", dir.display()));
+    // It deploys, and it learned that `fast` is the good set.
+    let o = appl(&[
+        "run",
+        "--world",
+        "barn:0",
+        "--policy",
+        dir.join("offline").to_str().unwrap(),
+        "--trace",
+        dir.join("t.json").to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let trace = std::fs::read_to_string(dir.join("t.json")).unwrap();
+    assert!(trace.matches("\"fast\"").count() > trace.matches("\"theta1\"").count(), "mostly the good set");
+    // A second retrain into the same place is refused; a directory without a log is named.
+    let o = appl(&["train", "--from-session", dir.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("already holds a model"), "{}", stderr(&o));
+    let o = appl(&["train", "--from-session", dir.join("offline").to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("session.jsonl"), "{}", stderr(&o));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,112 @@
+//! `appl reproduce` end to end on a tiny plan: every stage, the files, resuming, bad flags.
+
+use std::process::{Command, Output};
+
+fn appl(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_appl")).args(args).output().expect("appl runs")
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+#[test]
+fn reproduce_trains_runs_compares_reports_and_resumes_without_redoing_anything() {
+    let dir = std::env::temp_dir().join(format!("appl-reproduce-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.to_str().unwrap();
+    let args = [
+        "reproduce",
+        "--out",
+        d,
+        "--levels",
+        "2,inf",
+        "--apple-budget",
+        "60",
+        "--appli-budget",
+        "600",
+        "--applr-budget",
+        "60",
+        "--worlds",
+        "barn:250",
+        "--runs",
+        "2",
+        "--threads",
+        "2",
+    ];
+    let o = appl(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = text(&o);
+    assert!(out.contains("claims reproduced; report:"), "{out}");
+    for f in [
+        "runs.jsonl",
+        "summary.json",
+        "figure3.png",
+        "figure3.svg",
+        "report.md",
+        "models/apple-cont-linf/model.json",
+        "models/appli/model.json",
+    ] {
+        assert!(dir.join(f).exists(), "{f} written");
+    }
+    // 7 methods (Default, 4 APPLE, APPLI, APPLR) × 1 world × 2 runs, same seeds for every method.
+    let runs = std::fs::read_to_string(dir.join("runs.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = runs.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 14);
+    let seeds = |m: &str| {
+        let mut s: Vec<u64> = lines.iter().filter(|l| l["method"] == m).map(|l| l["seed"].as_u64().unwrap()).collect();
+        s.sort();
+        s
+    };
+    assert_eq!(seeds("theta1"), seeds("apple-disc-l2"));
+    assert_eq!(seeds("theta1"), seeds("applr"));
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["methods"].as_array().unwrap().len(), 7);
+    assert_eq!(summary["claims"].as_array().unwrap().len(), 11);
+    assert!(
+        summary["comparisons"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|c| c["method"] == "apple-cont-linf" && c["baseline"] == "applr")
+    );
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    for s in [
+        "## What was run",
+        "## Training",
+        "## Test runs",
+        "## The paper's claims",
+        "outperforms APPLR in 29 %",
+        "![Fig. 3](figure3.png)",
+    ] {
+        assert!(report.contains(s), "report has {s}");
+    }
+
+    // Interrupted mid-write: a partial line. The next run removes it, trains and runs nothing.
+    std::fs::write(dir.join("runs.jsonl"), format!("{runs}{{\"method\":\"theta1\",\"wor")).unwrap();
+    let o = appl(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = text(&o);
+    assert!(out.contains("removing a partial last line"), "{out}");
+    assert_eq!(out.matches(": trained (").count(), 6, "{out}");
+    assert!(out.contains("runs: all 14 done, skipping"), "{out}");
+    assert_eq!(std::fs::read_to_string(dir.join("runs.jsonl")).unwrap(), runs);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn reproduce_refuses_bad_plans_naming_the_flag() {
+    for (args, expect) in [
+        (vec!["--levels", "2,2"], "listed twice"),
+        (vec!["--levels", "2,seven"], "--levels"),
+        (vec!["--runs", "0"], "--runs must be at least 1"),
+        (vec!["--apple-budget", "0"], "--apple-budget must be at least 1"),
+        (vec!["--threads", "0"], "--threads must be at least 1"),
+    ] {
+        let mut a = vec!["reproduce", "--out", "/nonexistent/never-created"];
+        a.extend(args);
+        let o = appl(&a);
+        assert!(!o.status.success());
+        assert!(text(&o).contains(expect), "{expect}: {}", text(&o));
+    }
+}

@@ -10,12 +10,13 @@
 //! line cut short by an interruption is removed on the next start.
 
 use crate::files::{with_atomic, write_atomic};
-use crate::run::{Chooser, RunLine, run_one, run_seed};
+use crate::run::{Chooser, RunLine, Summary, run_one, run_seed};
 use crate::train::TrainArgs;
 use anyhow::{Context, Result, bail};
 use appl_learn::checkpoint;
 use appl_nav::move_base::NavConfig;
 use appl_nav::params::ParamSet;
+use appl_sim::EpisodeRecord;
 use appl_study::claims::{self, ClaimCheck, ClaimVerdict};
 use appl_study::compare::{Comparison, RunTime, compare};
 use appl_world::World;
@@ -159,19 +160,6 @@ pub struct Trained {
     pub trained_now: bool,
 }
 
-/// A method's aggregate over its test runs.
-#[derive(Clone, Debug, Serialize)]
-pub struct MethodSummary {
-    pub method: String,
-    pub runs: usize,
-    pub success_rate: f64,
-    pub collision_rate: f64,
-    pub timeout_rate: f64,
-    pub mean_time_success_s: f64,
-    pub mean_time_fail_as_limit_s: f64,
-    pub mean_score: f64,
-}
-
 pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let plan = Plan::new(args)?;
     let profile = match plan.profile {
@@ -302,7 +290,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
                     Ok(l) => {
                         bar.inc(1);
                         bar.set_message(format!("{} {} run {}", l.method, l.record.world, l.run));
-                        done.insert((l.method.clone(), l.record.world.clone(), l.run), value_of(&l));
+                        done.insert((l.method.clone(), l.record.world.clone(), l.run), l.record.clone());
                     }
                     Err(e) => {
                         failure.get_or_insert(e);
@@ -334,7 +322,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let get =
         |a: &str, b: &str| comparisons.get(&(a.to_string(), b.to_string())).cloned().filter(|c| !c.worlds.is_empty());
     let checks = claims::check(&plan.levels, &get);
-    let summaries: Vec<MethodSummary> = methods.iter().map(|(m, _)| summary_of(m, &done, &wanted, plan.runs)).collect();
+    let summaries: Vec<Summary> = methods.iter().map(|(m, _)| summary_of(m, &done, &wanted, plan.runs)).collect();
     let figure = fig3(&plan, &get);
     for ext in ["png", "svg"] {
         let path = dir.join(format!("figure3.{ext}"));
@@ -374,27 +362,7 @@ fn trained_of(name: &str, budget: u64, l: &checkpoint::Loaded, now: bool) -> Tra
     }
 }
 
-/// What the study keeps of a run.
-#[derive(Clone, Debug)]
-struct RunValue {
-    success: bool,
-    collided: bool,
-    timeout: bool,
-    time_s: f64,
-    score: f64,
-}
-
-fn value_of(l: &RunLine) -> RunValue {
-    RunValue {
-        success: l.record.success,
-        collided: l.record.collided,
-        timeout: l.record.timeout,
-        time_s: l.record.time_s,
-        score: l.record.nav_metric,
-    }
-}
-
-type Runs = BTreeMap<(String, String, u64), RunValue>;
+type Runs = BTreeMap<(String, String, u64), EpisodeRecord>;
 
 /// The runs already in `runs.jsonl`; a partial last line (an interrupted write) is cut off.
 fn read_runs(path: &Path) -> Result<Runs> {
@@ -414,42 +382,19 @@ fn read_runs(path: &Path) -> Result<Runs> {
     for (i, line) in text.lines().enumerate() {
         let at = || format!("{} line {}", path.display(), i + 1);
         let v: serde_json::Value = serde_json::from_str(line).with_context(at)?;
-        let s = |k: &str| v[k].as_str().map(String::from).with_context(|| format!("{}: no `{k}`", at()));
-        let b = |k: &str| v[k].as_bool().with_context(|| format!("{}: no `{k}`", at()));
-        let f = |k: &str| v[k].as_f64().with_context(|| format!("{}: no `{k}`", at()));
         let run = v["run"].as_u64().with_context(|| format!("{}: no `run`", at()))?;
-        runs.insert(
-            (s("method")?, s("world")?, run),
-            RunValue {
-                success: b("success")?,
-                collided: b("collided")?,
-                timeout: b("timeout")?,
-                time_s: f("time_s")?,
-                score: f("nav_metric")?,
-            },
-        );
+        let method = v["method"].as_str().with_context(|| format!("{}: no `method`", at()))?.to_string();
+        let record: EpisodeRecord = serde_json::from_value(v).with_context(at)?;
+        runs.insert((method, record.world.clone(), run), record);
     }
     Ok(runs)
 }
 
-fn summary_of(method: &str, runs: &Runs, worlds: &BTreeSet<String>, per_world: u64) -> MethodSummary {
-    let v: Vec<&RunValue> = runs
-        .iter()
-        .filter(|((m, w, r), _)| m == method && worlds.contains(w) && *r < per_world)
-        .map(|(_, v)| v)
-        .collect();
-    let n = v.len().max(1) as f64;
-    let ok: Vec<&&RunValue> = v.iter().filter(|r| r.success).collect();
-    MethodSummary {
-        method: method.into(),
-        runs: v.len(),
-        success_rate: ok.len() as f64 / n,
-        collision_rate: v.iter().filter(|r| r.collided).count() as f64 / n,
-        timeout_rate: v.iter().filter(|r| r.timeout).count() as f64 / n,
-        mean_time_success_s: ok.iter().map(|r| r.time_s).sum::<f64>() / ok.len().max(1) as f64,
-        mean_time_fail_as_limit_s: v.iter().map(|r| if r.success { r.time_s } else { 100.0 }).sum::<f64>() / n,
-        mean_score: v.iter().map(|r| r.score).sum::<f64>() / n,
-    }
+fn summary_of(method: &str, runs: &Runs, worlds: &BTreeSet<String>, per_world: u64) -> Summary {
+    crate::run::summarize_records(
+        method,
+        runs.iter().filter(|((m, w, r), _)| m == method && worlds.contains(w) && *r < per_world).map(|(_, v)| v),
+    )
 }
 
 fn level_name(l: &str) -> String {
@@ -484,7 +429,7 @@ fn fig3(plan: &Plan, get: &dyn Fn(&str, &str) -> Option<Comparison>) -> appl_ren
 fn report(
     plan: &Plan,
     trained: &[Trained],
-    summaries: &[MethodSummary],
+    summaries: &[Summary],
     get: &dyn Fn(&str, &str) -> Option<Comparison>,
     checks: &[ClaimCheck],
     runs_wall_s: f64,
@@ -553,7 +498,7 @@ fn report(
             100.0 * s.timeout_rate,
             if s.success_rate > 0.0 { format!("{:.2} s", s.mean_time_success_s) } else { "—".into() },
             s.mean_time_fail_as_limit_s,
-            s.mean_score,
+            s.mean_nav_metric,
         );
     }
     r += "\n## Fig. 3: APPLE against the baselines\n\nShare of test worlds where APPLE is significantly better / worse (p < 0.05).\n\n![Fig. 3](figure3.png)\n\n";

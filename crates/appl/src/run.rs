@@ -148,7 +148,7 @@ pub fn run_one(
     Ok((line, out.trace))
 }
 
-#[derive(serde::Serialize, Default)]
+#[derive(serde::Serialize, Default, Clone, Debug)]
 pub struct Summary {
     pub method: String,
     pub runs: usize,
@@ -163,21 +163,23 @@ pub struct Summary {
 }
 
 pub fn summarize(method: &str, lines: &[RunLine]) -> Summary {
-    let n = lines.len().max(1) as f64;
-    let ok: Vec<&RunLine> = lines.iter().filter(|l| l.record.success).collect();
+    summarize_records(method, lines.iter().map(|l| &l.record))
+}
+
+/// The aggregate of any episode records (failures count at the 100 s limit in the mean time).
+pub fn summarize_records<'a>(method: &str, records: impl Iterator<Item = &'a EpisodeRecord>) -> Summary {
+    let records: Vec<&EpisodeRecord> = records.collect();
+    let n = records.len().max(1) as f64;
+    let ok: Vec<&&EpisodeRecord> = records.iter().filter(|r| r.success).collect();
     Summary {
         method: method.to_string(),
-        runs: lines.len(),
+        runs: records.len(),
         success_rate: ok.len() as f64 / n,
-        collision_rate: lines.iter().filter(|l| l.record.collided).count() as f64 / n,
-        timeout_rate: lines.iter().filter(|l| l.record.timeout).count() as f64 / n,
-        mean_time_success_s: ok.iter().map(|l| l.record.time_s).sum::<f64>() / ok.len().max(1) as f64,
-        mean_time_fail_as_limit_s: lines
-            .iter()
-            .map(|l| if l.record.success { l.record.time_s } else { 100.0 })
-            .sum::<f64>()
-            / n,
-        mean_nav_metric: lines.iter().map(|l| l.record.nav_metric).sum::<f64>() / n,
+        collision_rate: records.iter().filter(|r| r.collided).count() as f64 / n,
+        timeout_rate: records.iter().filter(|r| r.timeout).count() as f64 / n,
+        mean_time_success_s: ok.iter().map(|r| r.time_s).sum::<f64>() / ok.len().max(1) as f64,
+        mean_time_fail_as_limit_s: records.iter().map(|r| if r.success { r.time_s } else { 100.0 }).sum::<f64>() / n,
+        mean_nav_metric: records.iter().map(|r| r.nav_metric).sum::<f64>() / n,
     }
 }
 

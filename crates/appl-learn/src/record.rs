@@ -76,6 +76,16 @@ pub fn read_samples(
     level_of: impl Fn(f32) -> u16,
     dataset: &mut Dataset,
 ) -> Result<LogSummary, LogError> {
+    for_each_sample(text, sets, level_of, |s| dataset.push(&s))
+}
+
+/// Checks every sample line of log text and hands each one with feedback to `take`.
+pub fn for_each_sample(
+    text: &str,
+    sets: Option<usize>,
+    level_of: impl Fn(f32) -> u16,
+    mut take: impl FnMut(Sample),
+) -> Result<LogSummary, LogError> {
     let mut summary = LogSummary::default();
     for (i, line) in text.lines().enumerate() {
         let err = |message: String| LogError { line: i + 1, message };
@@ -113,7 +123,7 @@ pub fn read_samples(
         if !value.is_finite() {
             return Err(err(format!("feedback is {value}, not a finite number")));
         }
-        dataset.push(&Sample { obs: s.obs, action, value, level: level_of(value) });
+        take(Sample { obs: s.obs, action, value, level: level_of(value) });
         summary.samples += 1;
     }
     Ok(summary)

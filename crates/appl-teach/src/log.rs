@@ -14,11 +14,10 @@
 
 use crate::protocol::Mode;
 use crate::session::{DeployResult, Event, Resume, TrialResult};
-use appl_learn::dataset::{Dataset, Sample};
+use appl_learn::dataset::Sample;
 use appl_learn::feedback::FeedbackScale;
-use appl_learn::observation::BEAMS;
 use appl_learn::policy::Method;
-use appl_learn::record::read_samples;
+use appl_learn::record::for_each_sample;
 use appl_nav::params::ParamSet;
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions};
@@ -167,28 +166,10 @@ pub fn read(dir: &Path) -> Result<Recovered, LogError> {
         }
     }
     let sets = (header.method == Method::Discrete).then_some(header.library.len());
-    let mut dataset = Dataset::new(BEAMS, 1);
     let mut samples = Vec::new();
-    // read_samples checks every sample line; collect them through a one-slot dataset's checks.
-    for (i, line) in text.lines().enumerate() {
-        if !line.contains("\"kind\":\"sample\"") {
-            continue;
-        }
-        let scale = header.scale;
-        read_samples(line, sets, |e| scale.level_of(e, 2) as u16, &mut dataset)
-            .map_err(|e| line_err(i + 1, e.message))?;
-        let s: appl_learn::record::LoggedSample =
-            serde_json::from_str(line).map_err(|e| line_err(i + 1, e.to_string()))?;
-        if let Some(value) = s.feedback {
-            let action = match s.action {
-                appl_learn::record::LoggedAction::Set(k) => appl_learn::dataset::Action::Set(k),
-                appl_learn::record::LoggedAction::Theta(t) => {
-                    appl_learn::dataset::Action::Theta(std::array::from_fn(|j| t[j]))
-                }
-            };
-            samples.push(Sample { obs: s.obs, action, value, level: scale.level_of(value, 2) as u16 });
-        }
-    }
+    let scale = header.scale;
+    for_each_sample(text, sets, |e| scale.level_of(e, 2) as u16, |s| samples.push(s))
+        .map_err(|e| line_err(e.line, e.message))?;
     if dropped_tail > 0 {
         let f = OpenOptions::new().write(true).open(&path).map_err(io)?;
         f.set_len(whole as u64).map_err(io)?;

@@ -211,7 +211,7 @@ fn resume_session(args: &TeachArgs, dir: &Path) -> Result<Prepared> {
     }
     let hyper = teach_hyper(header.method);
     let card_file = dir.join("model.json");
-    let mut learner: Box<dyn Learn> = if card_file.exists() {
+    let learner: Box<dyn Learn> = if card_file.exists() {
         let loaded = checkpoint::load(&card_file).with_context(|| format!("--resume {}", dir.display()))?;
         let Model::Apple(l) = loaded.model else { bail!("{} is not an APPLE model", card_file.display()) };
         if loaded.card.method != header.method || loaded.card.library != header.library {
@@ -228,7 +228,6 @@ fn resume_session(args: &TeachArgs, dir: &Path) -> Result<Prepared> {
         }
         Box::new(b)
     };
-    let _ = &mut learner;
     let mut log = SessionLog::reopen(dir)?;
     log.append(
         &serde_json::json!({"kind": "event", "what": "resume", "tick": recovered.resume.tick, "mode": header.mode}),

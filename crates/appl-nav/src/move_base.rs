@@ -256,6 +256,11 @@ impl MoveBase {
     pub fn params(&self) -> &ParamSet {
         &self.params
     }
+    /// navfn's work counters (plans reused, propagations, cell updates).
+    pub fn navfn_stats(&self) -> (u64, crate::navfn::NavFnStats) {
+        (self.navfn.reused, self.navfn.stats)
+    }
+
     /// The newest navfn plan (odom frame).
     pub fn latest_plan(&self) -> &[PlanPose] {
         &self.latest_plan

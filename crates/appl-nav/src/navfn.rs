@@ -31,6 +31,13 @@ pub enum PlanError {
     NoPotentialAtGoal,
 }
 
+/// Work counters of a [`NavFn`], for benchmarks.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct NavFnStats {
+    pub propagations: u64,
+    pub cell_updates: u64,
+}
+
 /// navfn's reusable state.
 #[derive(Clone, Debug, Default)]
 pub struct NavFn {
@@ -48,10 +55,16 @@ pub struct NavFn {
     cached: Option<(usize, usize)>,
     /// Plans answered from the cache (statistics).
     pub reused: u64,
+    /// Statistics: propagations run and cell updates (`updateCell` calls) they made.
+    pub stats: NavFnStats,
     /// Straightforward mode for equivalence tests: translate the whole map, reset every array and
     /// propagate afresh on every call, as navfn does.
     pub reference: bool,
-    touched: Vec<u32>,
+    /// The index range `[lo, hi]` holding every potential written since the last reset: the
+    /// reset fills it, which is much cheaper than remembering each written cell.
+    pot_written: (usize, usize),
+    /// Cells whose gradient was written (a plan writes few: those along its path).
+    grad_touched: Vec<u32>,
     cur: Vec<u32>,
     next: Vec<u32>,
     over: Vec<u32>,
@@ -73,7 +86,8 @@ impl NavFn {
             self.grady = vec![0.0; nx * ny];
             self.pending = vec![false; nx * ny];
             self.costarr = vec![COST_OBS; nx * ny];
-            self.touched.clear();
+            self.pot_written = (usize::MAX, 0);
+            self.grad_touched.clear();
         }
     }
 
@@ -97,15 +111,20 @@ impl NavFn {
         }
     }
 
+    /// Back to the state of a fresh instance. `pending` needs nothing: a cell is pending only
+    /// while it sits in a buffer, and a plan empties its buffers.
     fn reset_touched(&mut self) {
-        for &k in &self.touched {
-            let k = k as usize;
-            self.pot[k] = POT_HIGH;
-            self.gradx[k] = 0.0;
-            self.grady[k] = 0.0;
-            self.pending[k] = false;
+        let (lo, hi) = self.pot_written;
+        if lo <= hi {
+            self.pot[lo..=hi].fill(POT_HIGH);
         }
-        self.touched.clear();
+        self.pot_written = (usize::MAX, 0);
+        for &k in &self.grad_touched {
+            self.gradx[k as usize] = 0.0;
+            self.grady[k as usize] = 0.0;
+        }
+        self.grad_touched.clear();
+        debug_assert!(!self.pending.iter().any(|&p| p), "navfn left cells pending");
     }
 
     /// `makePlan` from the robot position to `goal` (position + yaw). Writes `FREE` into the robot
@@ -145,6 +164,7 @@ impl NavFn {
         } else {
             self.cached = None;
             self.reset_touched();
+            self.stats.propagations += 1;
             let costarr = std::mem::take(&mut self.costarr);
             let result = self.plan_with(&Costs { costarr: &costarr, nx, ny }, key.0, key.1);
             self.costarr = costarr;
@@ -184,11 +204,11 @@ impl NavFn {
         Ok(())
     }
 
-    /// Every write goes through here or `push`/`grad_cell`, which log the cell for the next reset
-    /// (duplicates are harmless).
+    /// Every potential write goes through here, which widens the range the next reset fills.
     #[inline]
     fn set_pot(&mut self, k: usize, p: f32) {
-        self.touched.push(k as u32);
+        self.pot_written.0 = self.pot_written.0.min(k);
+        self.pot_written.1 = self.pot_written.1.max(k);
         self.pot[k] = p;
     }
 
@@ -204,8 +224,18 @@ impl NavFn {
                 self.pending[n as usize] = false;
             }
             let cur = std::mem::take(&mut self.cur);
+            self.stats.cell_updates += cur.len() as u64;
+            let mut wave = Wave {
+                pot: &mut self.pot,
+                pending: &mut self.pending,
+                next: &mut self.next,
+                over: &mut self.over,
+                cost: cost.costarr,
+                nx,
+                written: &mut self.pot_written,
+            };
             for &n in &cur {
-                self.update_cell(cost, n as usize, threshold);
+                wave.update_cell(n as usize, threshold);
             }
             self.cur = cur;
             self.cur.clear();
@@ -216,51 +246,6 @@ impl NavFn {
             }
             if self.pot[goal_k] < POT_HIGH {
                 break;
-            }
-        }
-    }
-
-    #[inline]
-    fn update_cell(&mut self, cost: &Costs, n: usize, threshold: f32) {
-        let nx = self.nx;
-        let c = cost.at(n);
-        if c >= COST_OBS {
-            return;
-        }
-        let (l, r, u, d) = (self.pot[n - 1], self.pot[n + 1], self.pot[n - nx], self.pot[n + nx]);
-        let tc = if l < r { l } else { r };
-        let mut ta = if u < d { u } else { d };
-        let hf = c as f32;
-        let mut dc = tc - ta;
-        if dc < 0.0 {
-            dc = -dc;
-            ta = tc;
-        }
-        let pot = if dc >= hf {
-            ta + hf
-        } else {
-            let q = (dc / hf) as f64;
-            let v = (-0.2301 * q * q + 0.5307 * q + 0.7040) as f32;
-            ta + hf * v
-        };
-        if pot < self.pot[n] {
-            let le = (INVSQRT2 * cost.at(n - 1) as f64) as f32;
-            let re = (INVSQRT2 * cost.at(n + 1) as f64) as f32;
-            let ue = (INVSQRT2 * cost.at(n - nx) as f64) as f32;
-            let de = (INVSQRT2 * cost.at(n + nx) as f64) as f32;
-            self.set_pot(n, pot);
-            let target = if pot < threshold { &mut self.next } else { &mut self.over };
-            if l > pot + le {
-                push(target, &mut self.pending, cost, n as i64 - 1);
-            }
-            if r > pot + re {
-                push(target, &mut self.pending, cost, n as i64 + 1);
-            }
-            if u > pot + ue {
-                push(target, &mut self.pending, cost, n as i64 - nx as i64);
-            }
-            if d > pot + de {
-                push(target, &mut self.pending, cost, n as i64 + nx as i64);
             }
         }
     }
@@ -386,7 +371,7 @@ impl NavFn {
         let norm = (dx as f64).hypot(dy as f64) as f32;
         if norm > 0.0 {
             let inv = (1.0 / norm as f64) as f32;
-            self.touched.push(n as u32);
+            self.grad_touched.push(n as u32);
             self.gradx[n] = inv * dx;
             self.grady[n] = inv * dy;
         }
@@ -431,6 +416,87 @@ impl Costs<'_> {
         self.costarr[k]
     }
 }
+
+/// One propagation cycle's view of navfn's arrays: `updateCell` without bounds checks.
+///
+/// Only interior cells ever enter the buffers: the border is translated to `COST_OBS` and `push`
+/// refuses such cells. So for a cell `n` taken from a buffer, `n ± 1` and `n ± nx` lie inside
+/// every array (all have `nx · ny` entries), which is what makes the unchecked reads sound.
+struct Wave<'a> {
+    pot: &'a mut [f32],
+    pending: &'a mut [bool],
+    next: &'a mut Vec<u32>,
+    over: &'a mut Vec<u32>,
+    cost: &'a [u8],
+    nx: usize,
+    written: &'a mut (usize, usize),
+}
+
+impl Wave<'_> {
+    #[inline(always)]
+    fn update_cell(&mut self, n: usize, threshold: f32) {
+        let nx = self.nx;
+        let len = self.pot.len();
+        assert!(self.cost.len() == len && self.pending.len() == len);
+        debug_assert!(n > nx && n + nx + 1 < len && n % nx != 0 && n % nx != nx - 1, "border cell {n} in a buffer");
+        // SAFETY: `n` is an interior cell (see the type's comment), so `n - nx ≥ 0` and `n + nx < len`.
+        let at = |a: &[u8], k: usize| unsafe { *a.get_unchecked(k) };
+        let c = at(self.cost, n);
+        if c >= COST_OBS {
+            return;
+        }
+        // SAFETY: as above.
+        let (l, r, u, d) = unsafe {
+            let p = &*self.pot;
+            (*p.get_unchecked(n - 1), *p.get_unchecked(n + 1), *p.get_unchecked(n - nx), *p.get_unchecked(n + nx))
+        };
+        let tc = if l < r { l } else { r };
+        let mut ta = if u < d { u } else { d };
+        let hf = c as f32;
+        let mut dc = tc - ta;
+        if dc < 0.0 {
+            dc = -dc;
+            ta = tc;
+        }
+        let pot = if dc >= hf {
+            ta + hf
+        } else {
+            let q = (dc / hf) as f64;
+            let v = (-0.2301 * q * q + 0.5307 * q + 0.7040) as f32;
+            ta + hf * v
+        };
+        // SAFETY: `n < len`.
+        let old = unsafe { self.pot.get_unchecked_mut(n) };
+        if pot < *old {
+            *old = pot;
+            self.written.0 = self.written.0.min(n);
+            self.written.1 = self.written.1.max(n);
+            let target = if pot < threshold { &mut *self.next } else { &mut *self.over };
+            for (k, neighbour_pot) in [(n - 1, l), (n + 1, r), (n - nx, u), (n + nx, d)] {
+                let edge = DIAG_COST[at(self.cost, k) as usize];
+                if neighbour_pot > pot + edge {
+                    // SAFETY: `k` is a neighbour of an interior cell, so `k < len`.
+                    let pending = unsafe { self.pending.get_unchecked_mut(k) };
+                    if !*pending && at(self.cost, k) < COST_OBS && target.len() < PRIORITY_BUF_SIZE {
+                        target.push(k as u32);
+                        *pending = true;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `INVSQRT2 · c` rounded to f32, as `updateCell` computes the edge costs of the four neighbours.
+static DIAG_COST: [f32; 256] = {
+    let mut lut = [0.0f32; 256];
+    let mut c = 0;
+    while c < 256 {
+        lut[c] = (INVSQRT2 * c as f64) as f32;
+        c += 1;
+    }
+    lut
+};
 
 #[inline]
 fn push(buf: &mut Vec<u32>, pending: &mut [bool], cost: &Costs, n: i64) {

@@ -24,6 +24,9 @@ pub struct BenchArgs {
     /// Feedback signals of the end-to-end training measurement.
     #[arg(long, default_value_t = 1000)]
     pub train_feedback: u64,
+    /// Measure the navigation stack only (skip the scan, simulator and learning measurements).
+    #[arg(long)]
+    pub stack_only: bool,
 }
 
 #[derive(serde::Serialize)]
@@ -44,15 +47,20 @@ struct Report {
     per_tick_us: PartCosts,
     stack_ticks_timed: u64,
     stack_success_rate: f64,
+    /// navfn's work: propagations run (plans not answered from the cache) per tick, cells
+    /// updated per propagation, and the cost of one cell update, ns.
+    navfn_propagations_per_tick: f64,
+    navfn_cell_updates_per_propagation: f64,
+    navfn_ns_per_cell_update: f64,
     /// Discrete APPLE network updates alone (721 → 128 → 128 → 7 × 3 levels, the default batch,
     /// forward + backward + Adam), one thread, per second.
-    update_steps_per_s: f64,
+    update_steps_per_s: Option<f64>,
     /// The same for continuous APPLE (critic, actor and α steps together).
-    continuous_update_steps_per_s: f64,
+    continuous_update_steps_per_s: Option<f64>,
     update_batch_size: usize,
     /// End-to-end discrete APPLE training (simulation + planner + oracle + learning) on the BARN
     /// training worlds with all cores, feedback signals per wall second.
-    train_feedback_per_s: f64,
+    train_feedback_per_s: Option<f64>,
     train_threads: usize,
     build_profile: &'static str,
 }
@@ -155,6 +163,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         scan_best = scan_best.min(t0.elapsed().as_secs_f64() * 1e6 / scans as f64);
     }
 
+    if args.stack_only {
+        cases.clear();
+    }
     let mut step_best = f64::INFINITY;
     let mut steps = 0;
     let mut sim_seconds = 0.0;
@@ -163,7 +174,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         steps = 0;
         sim_seconds = 0.0;
         let mut wall = 0.0;
-        for (k, w) in worlds.iter().enumerate() {
+        for (k, w) in worlds.iter().enumerate().filter(|_| !args.stack_only) {
             let mut obs = sim.reset(w, k as u64);
             let mut follower = PathFollower::new(w, FollowConfig::default(), &sim.config().laser);
             while !sim.status().is_done() {
@@ -183,6 +194,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let mut sim = Sim::new(sim_cfg.clone())?;
     let mut nav = Navigator::new(NavConfig::default(), &ParamSet::default_dwa(), &sim_cfg.laser)?;
     let mut parts = PartCosts::default();
+    let (mut propagations, mut cell_updates) = (0u64, 0u64);
     let (mut ticks, mut stack_seconds, mut successes) = (0u64, 0.0, 0usize);
     let stack_t0 = Instant::now();
     for (k, w) in worlds.iter().enumerate() {
@@ -209,6 +221,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         }
         successes += sim.record().success as usize;
         stack_seconds += sim.time();
+        // `reset` rebuilds move_base (and its navfn), so the counters are read per episode.
+        let (_, stats) = nav.move_base.navfn_stats();
+        propagations += stats.propagations;
+        cell_updates += stats.cell_updates;
     }
     let stack_wall = stack_t0.elapsed().as_secs_f64();
     let per = 1e6 / ticks.max(1) as f64;
@@ -220,10 +236,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         navfn: parts.navfn * per,
         dwa_and_move_base: parts.dwa_and_move_base * per,
     };
-    let (update_steps_per_s, update_batch_size) = update_rate(appl_learn::Method::Discrete, 3.0)?;
-    let (continuous_update_steps_per_s, _) = update_rate(appl_learn::Method::Continuous, 3.0)?;
     let train_threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let train_feedback_per_s = train_rate(train_threads, args.train_feedback)?;
+    let (mut update_steps_per_s, mut continuous_update_steps_per_s, mut train_feedback_per_s) = (None, None, None);
+    let mut update_batch_size = 0;
+    if !args.stack_only {
+        let (rate, batch) = update_rate(appl_learn::Method::Discrete, 3.0)?;
+        update_steps_per_s = Some(rate);
+        update_batch_size = batch;
+        continuous_update_steps_per_s = Some(update_rate(appl_learn::Method::Continuous, 3.0)?.0);
+        train_feedback_per_s = Some(train_rate(train_threads, args.train_feedback)?);
+    }
     let report = Report {
         worlds: worlds.len(),
         scan_us: scan_best,
@@ -235,6 +257,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         per_tick_us,
         stack_ticks_timed: ticks,
         stack_success_rate: successes as f64 / worlds.len().max(1) as f64,
+        navfn_propagations_per_tick: propagations as f64 / ticks.max(1) as f64,
+        navfn_cell_updates_per_propagation: cell_updates as f64 / propagations.max(1) as f64,
+        navfn_ns_per_cell_update: parts.navfn * 1e9 / cell_updates.max(1) as f64,
         update_steps_per_s,
         continuous_update_steps_per_s,
         update_batch_size,
@@ -261,13 +286,20 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             p.sim_and_laser, p.scan_projection, p.local_costmap, p.global_costmap, p.navfn, p.dwa_and_move_base
         );
         println!(
-            "APPLE updates         disc {:.0}/s · cont {:.0}/s (batch {}, one thread)",
-            report.update_steps_per_s, report.continuous_update_steps_per_s, report.update_batch_size
+            "  navfn: {:.2} propagations per tick, {:.0} cell updates each, {:.1} ns per update",
+            report.navfn_propagations_per_tick,
+            report.navfn_cell_updates_per_propagation,
+            report.navfn_ns_per_cell_update
         );
-        println!(
-            "APPLE training        {:.1} feedback signals/s end to end ({} threads)",
-            report.train_feedback_per_s, report.train_threads
-        );
+        if let (Some(d), Some(c), Some(t)) =
+            (report.update_steps_per_s, report.continuous_update_steps_per_s, report.train_feedback_per_s)
+        {
+            println!(
+                "APPLE updates         disc {d:.0}/s · cont {c:.0}/s (batch {}, one thread)",
+                report.update_batch_size
+            );
+            println!("APPLE training        {t:.1} feedback signals/s end to end ({} threads)", report.train_threads);
+        }
         if cfg!(debug_assertions) {
             println!("(debug build: use `cargo run --release -- bench` for real figures)");
         }

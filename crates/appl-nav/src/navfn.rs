@@ -183,9 +183,10 @@ impl NavFn {
         let nx = self.nx as i64;
         // Set-up: seed the robot cell, push its four neighbours.
         self.set_pot(robot_k, 0.0);
-        self.cur.clear();
-        self.next.clear();
-        self.over.clear();
+        for buf in [&mut self.cur, &mut self.next, &mut self.over] {
+            buf.clear();
+            buf.reserve(PRIORITY_BUF_SIZE + 1);
+        }
         let r = robot_k as i64;
         for n in [r + 1, r - 1, r - nx, r + nx] {
             push(&mut self.cur, &mut self.pending, cost, n);
@@ -438,7 +439,7 @@ impl Wave<'_> {
         let nx = self.nx;
         let len = self.pot.len();
         assert!(self.cost.len() == len && self.pending.len() == len);
-        debug_assert!(n > nx && n + nx + 1 < len && n % nx != 0 && n % nx != nx - 1, "border cell {n} in a buffer");
+        debug_assert!(n > nx && n + nx + 1 < len && !n.is_multiple_of(nx) && n % nx != nx - 1, "border cell {n} in a buffer");
         // SAFETY: `n` is an interior cell (see the type's comment), so `n - nx ≥ 0` and `n + nx < len`.
         let at = |a: &[u8], k: usize| unsafe { *a.get_unchecked(k) };
         let c = at(self.cost, n);
@@ -458,13 +459,11 @@ impl Wave<'_> {
             dc = -dc;
             ta = tc;
         }
-        let pot = if dc >= hf {
-            ta + hf
-        } else {
-            let q = (dc / hf) as f64;
-            let v = (-0.2301 * q * q + 0.5307 * q + 0.7040) as f32;
-            ta + hf * v
-        };
+        // Both branches computed and one selected: which applies is unpredictable, and the
+        // quadratic is cheaper than a mispredicted branch (`hf > 0` here, so no fault).
+        let q = (dc / hf) as f64;
+        let v = (-0.2301 * q * q + 0.5307 * q + 0.7040) as f32;
+        let pot = if dc >= hf { ta + hf } else { ta + hf * v };
         // SAFETY: `n < len`.
         let old = unsafe { self.pot.get_unchecked_mut(n) };
         if pot < *old {
@@ -472,17 +471,26 @@ impl Wave<'_> {
             self.written.0 = self.written.0.min(n);
             self.written.1 = self.written.1.max(n);
             let target = if pot < threshold { &mut *self.next } else { &mut *self.over };
+            // Branch-free pushes (which neighbours qualify is unpredictable): write the slot
+            // past the end, keep it only when the neighbour qualifies. The buffers always have
+            // room for one more than PRIORITY_BUF_SIZE, and never grow past it.
+            assert!(target.capacity() > PRIORITY_BUF_SIZE);
+            let mut len = target.len();
             for (k, neighbour_pot) in [(n - 1, l), (n + 1, r), (n - nx, u), (n + nx, d)] {
-                let edge = DIAG_COST[at(self.cost, k) as usize];
-                if neighbour_pot > pot + edge {
-                    // SAFETY: `k` is a neighbour of an interior cell, so `k < len`.
-                    let pending = unsafe { self.pending.get_unchecked_mut(k) };
-                    if !*pending && at(self.cost, k) < COST_OBS && target.len() < PRIORITY_BUF_SIZE {
-                        target.push(k as u32);
-                        *pending = true;
-                    }
-                }
+                let ck = at(self.cost, k);
+                // SAFETY: `k` is a neighbour of an interior cell, so `k < len` of the arrays.
+                let pending = unsafe { self.pending.get_unchecked_mut(k) };
+                let take = (neighbour_pot > pot + DIAG_COST[ck as usize])
+                    & !*pending
+                    & (ck < COST_OBS)
+                    & (len < PRIORITY_BUF_SIZE);
+                // SAFETY: `len ≤ PRIORITY_BUF_SIZE < capacity`.
+                unsafe { *target.as_mut_ptr().add(len) = k as u32 };
+                len += take as usize;
+                *pending |= take;
             }
+            // SAFETY: the slots below `len` were written above or before.
+            unsafe { target.set_len(len) };
         }
     }
 }

@@ -3,14 +3,13 @@
 
 use crate::curve::{column, smooth};
 use crate::files::write_atomic;
-use crate::train::{Saver, TrainArgs, budget, load_hyper, load_library, new_card, progress_bar, thread_count};
+use crate::train::{Saver, TrainArgs, budget, new_card, progress_bar, thread_count};
 use anyhow::{Context, Result, bail};
 use appl_learn::appli_train::{AppliEpoch, AppliHyper, collect_contexts, fit_classifier};
 use appl_learn::applr::{ApplrHyper, ApplrRound, ApplrSpec, train_applr as applr_loop};
 use appl_learn::checkpoint::{self, MethodHyper, Model, appli_class_sets};
 use appl_learn::policy::Method;
 use appl_learn::train::Progress;
-use appl_nav::move_base::NavConfig;
 use appl_nav::params::ParamSet;
 use appl_render::{Chart, Panel};
 use appl_world::spec::WorldSpec;
@@ -18,13 +17,6 @@ use std::ops::ControlFlow;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
-
-fn nav_config(args: &TrainArgs) -> Result<NavConfig> {
-    match &args.nav_config {
-        Some(p) => crate::run::load_nav_config(p),
-        None => Ok(NavConfig::default()),
-    }
-}
 
 /// A finished model in `dir`, if there is one for `method` with at least `budget`.
 fn finished(card_file: &Path, method: Method, budget: u64) -> Result<Option<checkpoint::Loaded>> {
@@ -87,18 +79,12 @@ pub fn train_appli(args: &TrainArgs) -> Result<()> {
     } else if card_file.exists() {
         bail!("{} already holds a model: pass --resume to keep it, or choose another --out", out.display());
     }
-    let library = match &args.library {
-        Some(p) => load_library(p)?,
-        None => ParamSet::library_all(),
-    };
+    let library = args.learner.library()?;
     appli_class_sets(&library).map_err(anyhow::Error::msg).context("--library")?;
-    let hyper = match &args.hyper {
-        Some(p) => load_hyper(AppliHyper::default(), p, AppliHyper::validate)?,
-        None => AppliHyper::default(),
-    };
+    let hyper = args.learner.hyper(AppliHyper::default(), AppliHyper::validate)?;
     let worlds = args.world.parse::<WorldSpec>()?.load()?;
-    let nav = nav_config(args)?;
-    let sim = crate::commands::sim_config(args.noise);
+    let nav = args.stack.nav()?;
+    let sim = args.stack.sim();
     let start = Instant::now();
 
     let bar = progress_bar(args.quiet, budget as u64, "context scans");
@@ -267,10 +253,7 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
         if card_file.exists() {
             bail!("{} already holds a model: pass --resume to continue it, or choose another --out", out.display());
         }
-        let hyper = match &args.hyper {
-            Some(p) => load_hyper(ApplrHyper::default(), p, ApplrHyper::validate)?,
-            None => ApplrHyper::default(),
-        };
+        let hyper = args.learner.hyper(ApplrHyper::default(), ApplrHyper::validate)?;
         let agent = Box::new(hyper.agent(args.seed)?);
         // APPLR acts on the box, not a library; the card keeps θ1 as its starting set.
         let card =
@@ -284,8 +267,8 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
     let spec = ApplrSpec {
         hyper,
         worlds: Arc::new(args.world.parse::<WorldSpec>()?.load()?),
-        sim: crate::commands::sim_config(args.noise),
-        nav: nav_config(args)?,
+        sim: args.stack.sim(),
+        nav: args.stack.nav()?,
         initial: card.library[0].clone(),
         budget,
         seed: card.seed,

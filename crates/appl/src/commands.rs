@@ -10,8 +10,9 @@ use appl_world::{Pose2, World};
 use clap::{Args, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
 pub enum Switch {
+    #[default]
     On,
     Off,
 }
@@ -21,6 +22,73 @@ pub fn sim_config(noise: Switch) -> SimConfig {
     match noise {
         Switch::On => SimConfig::default(),
         Switch::Off => SimConfig::noiseless(),
+    }
+}
+
+/// How the simulated robot and its navigation stack are set up: shared by every command that
+/// drives the stack (`run`, `train`, `teach`).
+#[derive(Args, Clone, Debug, Default)]
+pub struct StackArgs {
+    /// Laser and actuation noise (`off` makes every run of a world identical).
+    #[arg(long, value_enum, default_value = "on")]
+    pub noise: Switch,
+    /// A TOML file overriding navigation-stack settings (the fields of `NavConfig`, e.g.
+    /// `[planner]` `meter_scoring_applied = true`); unknown keys are errors.
+    #[arg(long)]
+    pub nav_config: Option<PathBuf>,
+}
+
+impl StackArgs {
+    pub fn sim(&self) -> SimConfig {
+        sim_config(self.noise)
+    }
+
+    /// `--nav-config` read and checked, or the BARN Jackal defaults.
+    pub fn nav(&self) -> Result<appl_nav::move_base::NavConfig> {
+        match &self.nav_config {
+            Some(path) => load_nav_config(path),
+            None => Ok(appl_nav::move_base::NavConfig::default()),
+        }
+    }
+}
+
+/// Reads a `NavConfig` TOML file; missing fields keep the BARN Jackal defaults.
+pub fn load_nav_config(path: &Path) -> Result<appl_nav::move_base::NavConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("navigation config {}", path.display()))
+}
+
+/// The files a learner is built from: shared by `train` and `teach`.
+#[derive(Args, Clone, Debug, Default)]
+pub struct LearnerFiles {
+    /// A parameter library file (JSON list of {name, values} or TOML tables of key = value);
+    /// default θ1…θ7.
+    #[arg(long)]
+    pub library: Option<PathBuf>,
+    /// A TOML file overriding hyperparameters (the fields of the model card's `hyper`).
+    #[arg(long)]
+    pub hyper: Option<PathBuf>,
+}
+
+impl LearnerFiles {
+    /// `--library` read and checked, or the paper's θ1…θ7.
+    pub fn library(&self) -> Result<Vec<appl_nav::params::ParamSet>> {
+        match &self.library {
+            Some(p) => crate::train::load_library(p),
+            None => Ok(appl_nav::params::ParamSet::library_all()),
+        }
+    }
+
+    /// `defaults` with `--hyper`'s overrides, checked by `validate`.
+    pub fn hyper<T: serde::Serialize + serde::de::DeserializeOwned>(
+        &self,
+        defaults: T,
+        validate: impl Fn(&T) -> std::result::Result<(), String>,
+    ) -> Result<T> {
+        match &self.hyper {
+            Some(p) => crate::train::load_hyper(defaults, p, validate),
+            None => Ok(defaults),
+        }
     }
 }
 

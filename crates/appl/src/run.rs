@@ -44,19 +44,8 @@ pub struct RunArgs {
     /// Write the trajectory of the (single) run for `appl render --trace`.
     #[arg(long)]
     pub trace: Option<PathBuf>,
-    /// Laser and actuation noise (`off` makes every run of a world identical).
-    #[arg(long, value_enum, default_value = "on")]
-    pub noise: crate::commands::Switch,
-    /// A TOML file overriding navigation-stack settings (the fields of `NavConfig`, e.g.
-    /// `[planner]` `meter_scoring_applied = true`); unknown keys are errors.
-    #[arg(long)]
-    pub nav_config: Option<PathBuf>,
-}
-
-/// Reads a `NavConfig` TOML file; missing fields keep the BARN Jackal defaults.
-pub fn load_nav_config(path: &std::path::Path) -> Result<NavConfig> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    toml::from_str(&text).with_context(|| format!("navigation config {}", path.display()))
+    #[command(flatten)]
+    pub stack: crate::commands::StackArgs,
 }
 
 /// One run's line.
@@ -197,11 +186,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if args.trace.is_some() && jobs.len() != 1 {
         bail!("--trace records one run: give one world and --runs 1 (got {} runs)", jobs.len());
     }
-    let sim_cfg = crate::commands::sim_config(args.noise);
-    let nav_cfg = match &args.nav_config {
-        Some(path) => load_nav_config(path)?,
-        None => NavConfig::default(),
-    };
+    let sim_cfg = args.stack.sim();
+    let nav_cfg = args.stack.nav()?;
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if threads == 0 {
         bail!("--threads must be at least 1");

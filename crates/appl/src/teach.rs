@@ -5,8 +5,6 @@ use appl_learn::checkpoint::{self, MethodHyper, Model, ModelCard, current_ranges
 use appl_learn::feedback::Levels;
 use appl_learn::policy::Method;
 use appl_learn::train::{Hyper, Progress};
-use appl_nav::move_base::NavConfig;
-use appl_nav::params::ParamSet;
 use appl_teach::learner::{BackgroundLearner, Learn};
 use appl_teach::log::{self, Header, LOG_VERSION, SessionLog};
 use appl_teach::protocol::Mode;
@@ -51,18 +49,10 @@ pub struct TeachArgs {
     pub resume: Option<PathBuf>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// A parameter library file (as for `appl train`); default θ1…θ7.
-    #[arg(long)]
-    pub library: Option<PathBuf>,
-    /// A TOML file overriding the learner's hyperparameters (as for `appl train`).
-    #[arg(long)]
-    pub hyper: Option<PathBuf>,
-    /// Laser and actuation noise.
-    #[arg(long, value_enum, default_value = "on")]
-    pub noise: crate::commands::Switch,
-    /// A TOML file overriding navigation-stack settings.
-    #[arg(long)]
-    pub nav_config: Option<PathBuf>,
+    #[command(flatten)]
+    pub learner: crate::commands::LearnerFiles,
+    #[command(flatten)]
+    pub stack: crate::commands::StackArgs,
 }
 
 /// The learner's settings for teaching: the paper's networks with two feedback levels (bad,
@@ -85,10 +75,7 @@ pub fn teach(args: &TeachArgs) -> Result<()> {
     if !(0.0..=1.0).contains(&args.explore) {
         bail!("--explore {} is outside [0, 1]", args.explore);
     }
-    let nav = match &args.nav_config {
-        Some(p) => crate::run::load_nav_config(p)?,
-        None => NavConfig::default(),
-    };
+    let nav = args.stack.nav()?;
     let (dir, header, learner, resume, log) = match &args.resume {
         Some(dir) => resume_session(args, dir)?,
         None => new_session(args)?,
@@ -105,7 +92,7 @@ pub fn teach(args: &TeachArgs) -> Result<()> {
         explore_rate: header.explore_rate,
         normalization: hyper.normalization,
         scale: header.scale,
-        sim: crate::commands::sim_config(args.noise),
+        sim: args.stack.sim(),
         nav,
         seed: header.seed,
     };
@@ -155,12 +142,9 @@ fn new_session(args: &TeachArgs) -> Result<Prepared> {
     }
     let mode: Mode =
         args.mode.as_deref().unwrap_or("negative-only").parse().map_err(anyhow::Error::msg).context("--mode")?;
-    let library = match &args.library {
-        Some(p) => crate::train::load_library(p)?,
-        None => ParamSet::library_all(),
-    };
+    let library = args.learner.library()?;
     let mut hyper = teach_hyper(method);
-    if let Some(p) = &args.hyper {
+    if let Some(p) = &args.learner.hyper {
         hyper = crate::train::load_hyper(hyper, p, Hyper::validate)?;
         if hyper.method != method || hyper.levels != Levels::Discrete(2) {
             bail!("--hyper {}: method comes from --method, and teaching feedback has 2 levels", p.display());

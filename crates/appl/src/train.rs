@@ -7,7 +7,6 @@ use appl_learn::checkpoint::{self, MethodHyper, Model, ModelCard, current_ranges
 use appl_learn::feedback::Levels;
 use appl_learn::policy::{Learner, Method};
 use appl_learn::train::{Hyper, Progress, RoundStats, TrainSpec, train as train_loop};
-use appl_nav::move_base::NavConfig;
 use appl_nav::params::ParamSet;
 use appl_world::spec::WorldSpec;
 use clap::Args;
@@ -39,13 +38,8 @@ pub struct TrainArgs {
     /// Training worlds.
     #[arg(long, default_value = "barn:train")]
     pub world: String,
-    /// A parameter library file (JSON list of {name, values} or TOML tables of key = value);
-    /// default θ1…θ7.
-    #[arg(long)]
-    pub library: Option<PathBuf>,
-    /// A TOML file overriding hyperparameters (the fields of the model card's `hyper`).
-    #[arg(long)]
-    pub hyper: Option<PathBuf>,
+    #[command(flatten)]
+    pub learner: crate::commands::LearnerFiles,
     /// Collector threads (default: all cores); a run is deterministic for a seed and this count.
     #[arg(long)]
     pub threads: Option<usize>,
@@ -55,12 +49,8 @@ pub struct TrainArgs {
     /// Save a checkpoint every this many feedback signals (default: a tenth of the budget).
     #[arg(long)]
     pub checkpoint_every: Option<u64>,
-    /// Laser and actuation noise.
-    #[arg(long, value_enum, default_value = "on")]
-    pub noise: crate::commands::Switch,
-    /// A TOML file overriding navigation-stack settings.
-    #[arg(long)]
-    pub nav_config: Option<PathBuf>,
+    #[command(flatten)]
+    pub stack: crate::commands::StackArgs,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -293,10 +283,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         return train_offline(args, hyper, library, log, &out, &format!("samples:{}", log.display()));
     }
     let worlds = args.world.parse::<WorldSpec>()?.load()?;
-    let nav = match &args.nav_config {
-        Some(p) => crate::run::load_nav_config(p)?,
-        None => NavConfig::default(),
-    };
+    let nav = args.stack.nav()?;
     let (mut learner, mut card, progress) = if args.resume {
         let loaded = checkpoint::load(&card_file).with_context(|| format!("--resume from {}", out.display()))?;
         let saved_levels = loaded.card.hyper.apple().map(|h| h.levels);
@@ -348,7 +335,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         hyper,
         library: card.library.clone(),
         worlds: Arc::new(worlds),
-        sim: crate::commands::sim_config(args.noise),
+        sim: args.stack.sim(),
         nav,
         budget,
         seed: card.seed,
@@ -402,12 +389,9 @@ pub fn train(args: &TrainArgs) -> Result<()> {
 
 /// The library (`--library` or θ1…θ7) and hyperparameters (paper defaults, `--hyper` overrides).
 fn library_and_hyper(args: &TrainArgs, method: Method, levels: Levels) -> Result<(Vec<ParamSet>, Hyper)> {
-    let library = match &args.library {
-        Some(p) => load_library(p)?,
-        None => ParamSet::library_all(),
-    };
+    let library = args.learner.library()?;
     let mut hyper = Hyper::paper(method, levels);
-    if let Some(p) = &args.hyper {
+    if let Some(p) = &args.learner.hyper {
         hyper = load_hyper(hyper, p, Hyper::validate)?;
         if hyper.method != method || hyper.levels != levels {
             bail!("--hyper {}: method and levels come from --method and --levels", p.display());
@@ -455,7 +439,7 @@ fn train_from_session(args: &TrainArgs, dir: &Path) -> Result<()> {
         .with_context(|| format!("{}: line 1 is not a session header", log_file.display()))?;
     let mut hyper = crate::teach::teach_hyper(header.method);
     hyper.scale = header.scale;
-    if let Some(p) = &args.hyper {
+    if let Some(p) = &args.learner.hyper {
         hyper = load_hyper(hyper, p, Hyper::validate)?;
     }
     let out = args.out.clone().unwrap_or_else(|| dir.join("offline"));

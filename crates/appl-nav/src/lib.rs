@@ -12,4 +12,5 @@ pub mod move_base;
 pub mod navfn;
 pub mod navigator;
 pub mod params;
+pub mod plan_switch;
 pub mod trajectory;

@@ -184,6 +184,9 @@ pub struct MoveBase {
     /// Plans computed and failed, for statistics.
     pub plans_made: u64,
     pub plans_failed: u64,
+    /// New plans that pass a known obstacle on the other side than the plan before them
+    /// ([`crate::plan_switch`]); counted only, never acted on.
+    pub plan_switches: u64,
     pub recoveries_run: u64,
 }
 
@@ -237,6 +240,7 @@ impl MoveBase {
             params: params.clone(),
             plans_made: 0,
             plans_failed: 0,
+            plan_switches: 0,
             recoveries_run: 0,
             cfg,
         };
@@ -367,6 +371,9 @@ impl MoveBase {
         match result {
             Ok(plan) if !plan.is_empty() => {
                 self.plans_made += 1;
+                if crate::plan_switch::plans_enclose_obstacle(self.global.master(), &self.latest_plan, &plan) {
+                    self.plan_switches += 1;
+                }
                 self.latest_plan = plan;
                 self.latest_plan_ready_tick = self.tick + self.cfg.planner_latency_ticks as u64;
                 self.last_valid_plan = self.now();

@@ -439,7 +439,10 @@ impl Wave<'_> {
         let nx = self.nx;
         let len = self.pot.len();
         assert!(self.cost.len() == len && self.pending.len() == len);
-        debug_assert!(n > nx && n + nx + 1 < len && !n.is_multiple_of(nx) && n % nx != nx - 1, "border cell {n} in a buffer");
+        debug_assert!(
+            n > nx && n + nx + 1 < len && !n.is_multiple_of(nx) && n % nx != nx - 1,
+            "border cell {n} in a buffer"
+        );
         // SAFETY: `n` is an interior cell (see the type's comment), so `n - nx ≥ 0` and `n + nx < len`.
         let at = |a: &[u8], k: usize| unsafe { *a.get_unchecked(k) };
         let c = at(self.cost, n);

@@ -143,3 +143,21 @@ fn the_chosen_rollout_never_touches_lethal_cost() {
     }
     assert!(checked > 150, "only {checked} cases exercised");
 }
+
+#[test]
+fn switching_between_two_global_paths_is_counted() {
+    // Noiseless barn:254: Default DWA times out with navfn flipping between the two sides of an
+    // obstacle ahead (70 switches); barn:251 is driven straight through without one.
+    let count = |i: usize| {
+        let w = World::barn(i).unwrap();
+        let sim_cfg = SimConfig::noiseless();
+        let mut sim = Sim::new(sim_cfg.clone()).unwrap();
+        let mut nav = Navigator::new(NavConfig::default(), &ParamSet::default_dwa(), &sim_cfg.laser).unwrap();
+        let out = run_episode(&w, &mut sim, &mut nav, 0, "theta1", false, &mut |_| None).unwrap();
+        (out.record.success, nav.move_base.plan_switches, nav.move_base.plans_made)
+    };
+    let (ok, switches, plans) = count(251);
+    assert!(ok && switches == 0, "barn:251: success {ok}, {switches} switches in {plans} plans");
+    let (ok, switches, plans) = count(254);
+    assert!(!ok && switches > 20, "barn:254: success {ok}, {switches} switches in {plans} plans");
+}

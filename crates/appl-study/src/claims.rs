@@ -81,8 +81,18 @@ fn shares(c: &Comparison) -> String {
     format!("{} better / {} worse", pct(c.better), pct(c.worse))
 }
 
-/// Checks every claim; `get(method, baseline)` is the comparison of a pair from [`pairs`].
-pub fn check(levels: &[String], get: &dyn Fn(&str, &str) -> Option<Comparison>) -> Vec<ClaimCheck> {
+/// A loss counts as the global planner's switching when the APPLE variant's runs in that world
+/// switch paths at least this often (mean per run) and more often than Default's runs there.
+pub const SWITCHING_LOSS_MIN_SWITCHES: f64 = 2.0;
+
+/// Checks every claim; `get(method, baseline)` is the comparison of a pair from [`pairs`], and
+/// `switches(method, world)` the mean number of global path switches per run (None where the
+/// runs did not count them).
+pub fn check(
+    levels: &[String],
+    get: &dyn Fn(&str, &str) -> Option<Comparison>,
+    switches: &dyn Fn(&str, &str) -> Option<f64>,
+) -> Vec<ClaimCheck> {
     let mut out = Vec::new();
     let missing = |what: String| (what, ClaimVerdict::NotTested);
     let mut beats_at_every_level = |id, paper, test, family: fn(&str) -> String, baseline: &str| {
@@ -255,12 +265,46 @@ pub fn check(levels: &[String], get: &dyn Fn(&str, &str) -> Option<Comparison>) 
         verdict,
     });
 
+    // Every (APPLE variant, world) where the variant is significantly worse than Default.
+    let (mut losses, mut switching, mut uncounted) = (0usize, 0usize, 0usize);
+    let mut examples = Vec::new();
+    for l in levels {
+        for m in [disc(l), cont(l)] {
+            let Some(c) = get(&m, DEFAULT) else { continue };
+            for w in c.worlds.iter().filter(|w| w.verdict == crate::stats::Verdict::Worse) {
+                losses += 1;
+                match (switches(&m, &w.world), switches(DEFAULT, &w.world)) {
+                    (Some(a), Some(b)) => {
+                        if a >= SWITCHING_LOSS_MIN_SWITCHES && a > b {
+                            switching += 1;
+                            if examples.len() < 3 {
+                                examples.push(format!("{m} in {}: {a:.1} vs {b:.1}", w.world));
+                            }
+                        }
+                    }
+                    _ => uncounted += 1,
+                }
+            }
+        }
+    }
+    let (numbers, verdict) = if losses == 0 {
+        missing("no world where an APPLE variant is significantly worse than Default".into())
+    } else if uncounted > 0 {
+        missing(format!("{uncounted} of {losses} losses have runs without path-switch counts (re-run them)"))
+    } else {
+        let share = switching as f64 / losses as f64;
+        let eg = if examples.is_empty() { String::new() } else { format!(" (e.g. {})", examples.join("; ")) };
+        (
+            format!("{switching} of {losses} losses ({}) with more switching than Default{eg}", pct(share)),
+            if share > 0.5 { ClaimVerdict::Reproduced } else { ClaimVerdict::NotReproduced },
+        )
+    };
     out.push(ClaimCheck {
         id: "losses-from-path-switching",
         paper: "Most cases where APPLE is worse come from the global planner switching between two global paths.",
-        test: "not tested: the runs do not record which global path each plan took",
-        numbers: String::new(),
-        verdict: ClaimVerdict::NotTested,
+        test: "over every (APPLE variant, test world) significantly worse than Default: in more than half, the variant's runs switch global path (a new navfn plan passing a known obstacle on the other side) at least twice per run on average, and more often than Default's runs in that world",
+        numbers,
+        verdict,
     });
     out
 }
@@ -285,7 +329,7 @@ mod tests {
                 _ => c(0.2, 0.1),
             })
         };
-        let checks = check(&levels, &all);
+        let checks = check(&levels, &all, &|_, _| None);
         let v = |id: &str| checks.iter().find(|k| k.id == id).unwrap().verdict;
         assert_eq!(v("disc-beats-default"), ClaimVerdict::Reproduced);
         assert_eq!(v("cont-beats-default"), ClaimVerdict::NotReproduced);
@@ -300,7 +344,7 @@ mod tests {
                 .contains("L=2: 10 % better / 20 % worse")
         );
         let none = |_: &str, _: &str| None;
-        assert!(check(&levels, &none).iter().all(|k| k.verdict == ClaimVerdict::NotTested));
+        assert!(check(&levels, &none, &|_, _| None).iter().all(|k| k.verdict == ClaimVerdict::NotTested));
         // Every pair a claim reads is in `pairs`.
         let p = pairs(&levels);
         for (a, b) in [
@@ -310,5 +354,59 @@ mod tests {
         ] {
             assert!(p.contains(&(a.to_string(), b.to_string())), "{a} vs {b}");
         }
+    }
+
+    fn world(name: &str, verdict: crate::stats::Verdict) -> crate::compare::WorldComparison {
+        crate::compare::WorldComparison {
+            world: name.into(),
+            runs_a: 10,
+            runs_b: 10,
+            success_a: 1.0,
+            success_b: 1.0,
+            mean_time_a: 30.0,
+            mean_time_b: 20.0,
+            t: 3.0,
+            df: 18.0,
+            p: 0.01,
+            verdict,
+        }
+    }
+
+    #[test]
+    fn losses_count_as_path_switching_when_apple_switches_more_than_default_there() {
+        use crate::stats::Verdict::{Better, Worse};
+        let levels = vec!["3".to_string()];
+        // apple-disc-l3 loses in w1 and w2 (and wins in w3); apple-cont-l3 loses in w1.
+        let get = |m: &str, b: &str| -> Option<Comparison> {
+            let worlds = match (m, b) {
+                ("apple-disc-l3", "theta1") => vec![world("w1", Worse), world("w2", Worse), world("w3", Better)],
+                ("apple-cont-l3", "theta1") => vec![world("w1", Worse)],
+                _ => return None,
+            };
+            Some(Comparison { worlds, ..c(0.0, 0.0) })
+        };
+        let verdict_with = |switches: &dyn Fn(&str, &str) -> Option<f64>| {
+            let checks = check(&levels, &get, switches);
+            checks.into_iter().find(|k| k.id == "losses-from-path-switching").unwrap()
+        };
+        // In w1 both variants switch 5× per run against Default's 1×; in w2 APPLE switches less.
+        let counted = |m: &str, w: &str| {
+            Some(match (m, w) {
+                ("theta1", "w1") => 1.0,
+                ("theta1", _) => 4.0,
+                (_, "w1") => 5.0,
+                _ => 0.5,
+            })
+        };
+        let k = verdict_with(&counted);
+        assert_eq!(k.verdict, ClaimVerdict::Reproduced, "{}", k.numbers);
+        assert!(k.numbers.starts_with("2 of 3 losses (67 %)"), "{}", k.numbers);
+        // Switching that stays below two per run on average does not count.
+        let rare = |m: &str, _: &str| Some(if m == "theta1" { 0.0 } else { 1.5 });
+        assert_eq!(verdict_with(&rare).verdict, ClaimVerdict::NotReproduced);
+        // Runs without counts: not tested, saying so.
+        let k = verdict_with(&|_, _| None);
+        assert_eq!(k.verdict, ClaimVerdict::NotTested);
+        assert!(k.numbers.contains("without path-switch counts"), "{}", k.numbers);
     }
 }

@@ -288,7 +288,8 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
                     Ok(l) => {
                         bar.inc(1);
                         bar.set_message(format!("{} {} run {}", l.method, l.record.world, l.run));
-                        done.insert((l.method.clone(), l.record.world.clone(), l.run), l.record.clone());
+                        let stored = StoredRun { record: l.record.clone(), plan_switches: Some(l.plan_switches) };
+                        done.insert((l.method.clone(), l.record.world.clone(), l.run), stored);
                     }
                     Err(e) => {
                         failure.get_or_insert(e);
@@ -309,7 +310,11 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let by_method = |m: &str| -> Vec<RunTime> {
         done.iter()
             .filter(|((method, world, r), _)| method == m && wanted.contains(world) && *r < plan.runs)
-            .map(|((_, world, _), v)| RunTime { world: world.clone(), success: v.success, time_s: v.time_s })
+            .map(|((_, world, _), v)| RunTime {
+                world: world.clone(),
+                success: v.record.success,
+                time_s: v.record.time_s,
+            })
             .collect()
     };
     let mut comparisons: BTreeMap<(String, String), Comparison> = BTreeMap::new();
@@ -319,8 +324,28 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     }
     let get =
         |a: &str, b: &str| comparisons.get(&(a.to_string(), b.to_string())).cloned().filter(|c| !c.worlds.is_empty());
-    let checks = claims::check(&plan.levels, &get);
+    // Mean global path switches per run of a method in a world (None if a run did not count them).
+    let switches = |m: &str, w: &str| -> Option<f64> {
+        let counts: Option<Vec<u64>> = done
+            .iter()
+            .filter(|((method, world, r), _)| method == m && world == w && *r < plan.runs)
+            .map(|(_, v)| v.plan_switches)
+            .collect();
+        counts.filter(|c| !c.is_empty()).map(|c| c.iter().sum::<u64>() as f64 / c.len() as f64)
+    };
+    let checks = claims::check(&plan.levels, &get, &switches);
     let summaries: Vec<Summary> = methods.iter().map(|(m, _)| summary_of(m, &done, &wanted, plan.runs)).collect();
+    let switches_per_run: Vec<Option<f64>> = methods
+        .iter()
+        .map(|(m, _)| {
+            let counts: Option<Vec<u64>> = done
+                .iter()
+                .filter(|((method, world, r), _)| method == m && wanted.contains(world) && *r < plan.runs)
+                .map(|(_, v)| v.plan_switches)
+                .collect();
+            counts.filter(|c| !c.is_empty()).map(|c| c.iter().sum::<u64>() as f64 / c.len() as f64)
+        })
+        .collect();
     let figure = fig3(&plan, &get);
     for ext in ["png", "svg"] {
         let path = dir.join(format!("figure3.{ext}"));
@@ -337,7 +362,8 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         "wall_s_this_invocation": wall_s,
     });
     write_atomic(&dir.join("summary.json"), &serde_json::to_vec_pretty(&summary)?)?;
-    let report = report(&plan, &trained, &summaries, &get, &checks, runs_wall_s, wall_s);
+    let rows: Vec<(&Summary, Option<f64>)> = summaries.iter().zip(switches_per_run).collect();
+    let report = report(&plan, &trained, &rows, &get, &checks, runs_wall_s, wall_s);
     write_atomic(&dir.join("report.md"), report.as_bytes())?;
     let reproduced = checks.iter().filter(|c| c.verdict == ClaimVerdict::Reproduced).count();
     println!(
@@ -360,7 +386,15 @@ fn trained_of(name: &str, budget: u64, l: &checkpoint::Loaded, now: bool) -> Tra
     }
 }
 
-type Runs = BTreeMap<(String, String, u64), EpisodeRecord>;
+/// A finished run as the study reads it back.
+#[derive(Clone, Debug)]
+struct StoredRun {
+    record: EpisodeRecord,
+    /// Global path switches (absent in runs written before they were counted).
+    plan_switches: Option<u64>,
+}
+
+type Runs = BTreeMap<(String, String, u64), StoredRun>;
 
 /// The runs already in `runs.jsonl`; a partial last line (an interrupted write) is cut off.
 fn read_runs(path: &Path) -> Result<Runs> {
@@ -382,8 +416,9 @@ fn read_runs(path: &Path) -> Result<Runs> {
         let v: serde_json::Value = serde_json::from_str(line).with_context(at)?;
         let run = v["run"].as_u64().with_context(|| format!("{}: no `run`", at()))?;
         let method = v["method"].as_str().with_context(|| format!("{}: no `method`", at()))?.to_string();
+        let plan_switches = v["plan_switches"].as_u64();
         let record: EpisodeRecord = serde_json::from_value(v).with_context(at)?;
-        runs.insert((method, record.world.clone(), run), record);
+        runs.insert((method, record.world.clone(), run), StoredRun { record, plan_switches });
     }
     Ok(runs)
 }
@@ -391,7 +426,9 @@ fn read_runs(path: &Path) -> Result<Runs> {
 fn summary_of(method: &str, runs: &Runs, worlds: &BTreeSet<String>, per_world: u64) -> Summary {
     crate::run::summarize_records(
         method,
-        runs.iter().filter(|((m, w, r), _)| m == method && worlds.contains(w) && *r < per_world).map(|(_, v)| v),
+        runs.iter()
+            .filter(|((m, w, r), _)| m == method && worlds.contains(w) && *r < per_world)
+            .map(|(_, v)| &v.record),
     )
 }
 
@@ -427,7 +464,7 @@ fn fig3(plan: &Plan, get: &dyn Fn(&str, &str) -> Option<Comparison>) -> appl_ren
 fn report(
     plan: &Plan,
     trained: &[Trained],
-    summaries: &[Summary],
+    methods: &[(&Summary, Option<f64>)],
     get: &dyn Fn(&str, &str) -> Option<Comparison>,
     checks: &[ClaimCheck],
     runs_wall_s: f64,
@@ -484,11 +521,11 @@ fn report(
             if t.trained_now { "" } else { " (earlier)" }
         );
     }
-    r += "\n## Test runs\n\n| method | runs | success | collision | timeout | mean time (successes) | mean time (failures = 100 s) | BARN score |\n|---|---|---|---|---|---|---|---|\n";
-    for s in summaries {
+    r += "\n## Test runs\n\n| method | runs | success | collision | timeout | mean time (successes) | mean time (failures = 100 s) | BARN score | global path switches / run |\n|---|---|---|---|---|---|---|---|---|\n";
+    for &(s, switches) in methods {
         let name = if s.method == "theta1" { "Default DWA (θ1)".to_string() } else { s.method.clone() };
         r += &format!(
-            "| {} | {} | {:.1} % | {:.1} % | {:.1} % | {} | {:.2} s | {:.3} |\n",
+            "| {} | {} | {:.1} % | {:.1} % | {:.1} % | {} | {:.2} s | {:.3} | {} |\n",
             name,
             s.runs,
             100.0 * s.success_rate,
@@ -497,6 +534,7 @@ fn report(
             if s.success_rate > 0.0 { format!("{:.2} s", s.mean_time_success_s) } else { "—".into() },
             s.mean_time_fail_as_limit_s,
             s.mean_nav_metric,
+            switches.map_or("—".into(), |x| format!("{x:.1}")),
         );
     }
     r += "\n## Fig. 3: APPLE against the baselines\n\nShare of test worlds where APPLE is significantly better / worse (p < 0.05).\n\n![Fig. 3](figure3.png)\n\n";

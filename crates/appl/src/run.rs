@@ -57,6 +57,8 @@ pub struct RunLine {
     pub record: EpisodeRecord,
     pub plans: u64,
     pub plan_failures: u64,
+    /// New global plans passing a known obstacle on the other side than the one before.
+    pub plan_switches: u64,
     pub recoveries: u64,
     pub goal_status: appl_nav::move_base::GoalStatus,
 }
@@ -131,6 +133,7 @@ pub fn run_one(
         record: out.record,
         plans: mb.plans_made,
         plan_failures: mb.plans_failed,
+        plan_switches: mb.plan_switches,
         recoveries: mb.recoveries_run,
         goal_status: mb.goal_status(),
     };

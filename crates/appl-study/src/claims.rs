@@ -266,13 +266,19 @@ pub fn check(
     });
 
     // Every (APPLE variant, world) where the variant is significantly worse than Default.
+    // The other (variant, world) cases give the variants' usual switching, for contrast.
     let (mut losses, mut switching, mut uncounted) = (0usize, 0usize, 0usize);
     let mut examples = Vec::new();
+    let (mut in_losses, mut elsewhere) = (Vec::new(), Vec::new());
     for l in levels {
         for m in [disc(l), cont(l)] {
             let Some(c) = get(&m, DEFAULT) else { continue };
+            for w in c.worlds.iter().filter(|w| w.verdict != crate::stats::Verdict::Worse) {
+                elsewhere.extend(switches(&m, &w.world));
+            }
             for w in c.worlds.iter().filter(|w| w.verdict == crate::stats::Verdict::Worse) {
                 losses += 1;
+                in_losses.extend(switches(&m, &w.world));
                 match (switches(&m, &w.world), switches(DEFAULT, &w.world)) {
                     (Some(a), Some(b)) => {
                         if a >= SWITCHING_LOSS_MIN_SWITCHES && a > b {
@@ -294,15 +300,21 @@ pub fn check(
     } else {
         let share = switching as f64 / losses as f64;
         let eg = if examples.is_empty() { String::new() } else { format!(" (e.g. {})", examples.join("; ")) };
+        let mean = |v: &[f64]| if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
+        let (lost, other) = (mean(&in_losses), mean(&elsewhere));
         (
-            format!("{switching} of {losses} losses ({}) with more switching than Default{eg}", pct(share)),
-            if share > 0.5 { ClaimVerdict::Reproduced } else { ClaimVerdict::NotReproduced },
+            format!(
+                "{switching} of {losses} losses ({}) with more switching than Default{eg}; APPLE's switches per run: {lost:.1} in its losses, {other:.1} in its other {} (variant, world) cases",
+                pct(share),
+                elsewhere.len()
+            ),
+            if share > 0.5 && lost > other { ClaimVerdict::Reproduced } else { ClaimVerdict::NotReproduced },
         )
     };
     out.push(ClaimCheck {
         id: "losses-from-path-switching",
         paper: "Most cases where APPLE is worse come from the global planner switching between two global paths.",
-        test: "over every (APPLE variant, test world) significantly worse than Default: in more than half, the variant's runs switch global path (a new navfn plan passing a known obstacle on the other side) at least twice per run on average, and more often than Default's runs in that world",
+        test: "over every (APPLE variant, test world) significantly worse than Default: in more than half, the variant's runs switch global path (a new navfn plan passing a known obstacle on the other side) at least twice per run on average and more often than Default's runs in that world; and the variants switch more in their losses than in their other worlds",
         numbers,
         verdict,
     });
@@ -401,6 +413,19 @@ mod tests {
         let k = verdict_with(&counted);
         assert_eq!(k.verdict, ClaimVerdict::Reproduced, "{}", k.numbers);
         assert!(k.numbers.starts_with("2 of 3 losses (67 %)"), "{}", k.numbers);
+        assert!(k.numbers.contains("3.5 in its losses, 0.5 in its other 1"), "{}", k.numbers);
+        // Losses that switch more than Default, but less than the variants do where they win,
+        // do not single switching out.
+        let everywhere = |m: &str, w: &str| {
+            Some(if m == "theta1" {
+                0.0
+            } else if w == "w3" {
+                10.0
+            } else {
+                3.0
+            })
+        };
+        assert_eq!(verdict_with(&everywhere).verdict, ClaimVerdict::NotReproduced);
         // Switching that stays below two per run on average does not count.
         let rare = |m: &str, _: &str| Some(if m == "theta1" { 0.0 } else { 1.5 });
         assert_eq!(verdict_with(&rare).verdict, ClaimVerdict::NotReproduced);

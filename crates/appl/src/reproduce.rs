@@ -504,11 +504,18 @@ fn report(
         "- Statistics: per test world, a two-sided Welch t-test on traversal time with every failed run (collision or timeout) counted as {} s; significant at p < {}. A share is the percentage of compared test worlds.\n",
         plan.time_limit_s, plan.alpha
     );
-    r += &format!(
-        "- Wall time of this invocation: {:.1} min, of which the test runs took {:.1} min (each model's training wall time, earlier invocations' included, is in the table below).\n\n",
-        wall_s / 60.0,
-        runs_wall_s / 60.0
-    );
+    if trained.iter().any(|t| t.trained_now) || runs_wall_s >= 1.0 {
+        r += &format!(
+            "- Wall time of this invocation: {:.1} min, of which the test runs took {:.1} min (each model's training wall time, earlier invocations' included, is in the table below).\n\n",
+            wall_s / 60.0,
+            runs_wall_s / 60.0
+        );
+    } else {
+        r += &format!(
+            "- This invocation found every model trained and every run done, and only recomputed the statistics ({:.1} s); each model's training wall time is in the table below.\n\n",
+            wall_s
+        );
+    }
     r += "## Training\n\n| model | budget | trained | episodes | wall time |\n|---|---|---|---|---|\n";
     for t in trained {
         r += &format!(

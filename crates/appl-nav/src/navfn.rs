@@ -439,11 +439,11 @@ impl Wave<'_> {
         let nx = self.nx;
         let len = self.pot.len();
         assert!(self.cost.len() == len && self.pending.len() == len);
-        debug_assert!(
-            n > nx && n + nx + 1 < len && !n.is_multiple_of(nx) && n % nx != nx - 1,
-            "border cell {n} in a buffer"
-        );
-        // SAFETY: `n` is an interior cell (see the type's comment), so `n - nx ≥ 0` and `n + nx < len`.
+        // Checked in release too (two well-predicted compares), so the unchecked reads below stay
+        // in bounds even if the border invariant were ever broken; the row check is logic only.
+        assert!(nx >= 1 && n >= nx && n + nx < len, "cell {n} outside navfn's interior");
+        debug_assert!(!n.is_multiple_of(nx) && n % nx != nx - 1, "border cell {n} in a buffer");
+        // SAFETY: `nx ≤ n` and `n + nx < len`, so n ± 1 and n ± nx are all below `len`.
         let at = |a: &[u8], k: usize| unsafe { *a.get_unchecked(k) };
         let c = at(self.cost, n);
         if c >= COST_OBS {
@@ -463,7 +463,7 @@ impl Wave<'_> {
             ta = tc;
         }
         // Both branches computed and one selected: which applies is unpredictable, and the
-        // quadratic is cheaper than a mispredicted branch (`hf > 0` here, so no fault).
+        // quadratic is cheaper than a mispredicted branch (hf ≥ 50, so the quotient is finite).
         let q = (dc / hf) as f64;
         let v = (-0.2301 * q * q + 0.5307 * q + 0.7040) as f32;
         let pot = if dc >= hf { ta + hf } else { ta + hf * v };
@@ -481,7 +481,7 @@ impl Wave<'_> {
             let mut len = target.len();
             for (k, neighbour_pot) in [(n - 1, l), (n + 1, r), (n - nx, u), (n + nx, d)] {
                 let ck = at(self.cost, k);
-                // SAFETY: `k` is a neighbour of an interior cell, so `k < len` of the arrays.
+                // SAFETY: `k` is n ± 1 or n ± nx, below `len` by the assertion above.
                 let pending = unsafe { self.pending.get_unchecked_mut(k) };
                 let take = (neighbour_pot > pot + DIAG_COST[ck as usize])
                     & !*pending

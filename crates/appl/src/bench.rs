@@ -147,6 +147,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             .collect();
         cases.push((index, poses));
     }
+    if args.stack_only {
+        cases.clear();
+    }
     let mut ranges = Vec::with_capacity(720);
     let mut scan_best = f64::INFINITY;
     let mut scans = 0;
@@ -163,9 +166,6 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         scan_best = scan_best.min(t0.elapsed().as_secs_f64() * 1e6 / scans as f64);
     }
 
-    if args.stack_only {
-        cases.clear();
-    }
     let mut step_best = f64::INFINITY;
     let mut steps = 0;
     let mut sim_seconds = 0.0;

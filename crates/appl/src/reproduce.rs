@@ -324,28 +324,11 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     }
     let get =
         |a: &str, b: &str| comparisons.get(&(a.to_string(), b.to_string())).cloned().filter(|c| !c.worlds.is_empty());
-    // Mean global path switches per run of a method in a world (None if a run did not count them).
-    let switches = |m: &str, w: &str| -> Option<f64> {
-        let counts: Option<Vec<u64>> = done
-            .iter()
-            .filter(|((method, world, r), _)| method == m && world == w && *r < plan.runs)
-            .map(|(_, v)| v.plan_switches)
-            .collect();
-        counts.filter(|c| !c.is_empty()).map(|c| c.iter().sum::<u64>() as f64 / c.len() as f64)
-    };
+    let switches = |m: &str, w: &str| mean_switches(&done, m, |x| x == w, plan.runs);
     let checks = claims::check(&plan.levels, &get, &switches);
     let summaries: Vec<Summary> = methods.iter().map(|(m, _)| summary_of(m, &done, &wanted, plan.runs)).collect();
-    let switches_per_run: Vec<Option<f64>> = methods
-        .iter()
-        .map(|(m, _)| {
-            let counts: Option<Vec<u64>> = done
-                .iter()
-                .filter(|((method, world, r), _)| method == m && wanted.contains(world) && *r < plan.runs)
-                .map(|(_, v)| v.plan_switches)
-                .collect();
-            counts.filter(|c| !c.is_empty()).map(|c| c.iter().sum::<u64>() as f64 / c.len() as f64)
-        })
-        .collect();
+    let switches_per_run: Vec<Option<f64>> =
+        methods.iter().map(|(m, _)| mean_switches(&done, m, |w| wanted.contains(w), plan.runs)).collect();
     let figure = fig3(&plan, &get);
     for ext in ["png", "svg"] {
         let path = dir.join(format!("figure3.{ext}"));
@@ -421,6 +404,17 @@ fn read_runs(path: &Path) -> Result<Runs> {
         runs.insert((method, record.world.clone(), run), StoredRun { record, plan_switches });
     }
     Ok(runs)
+}
+
+/// Mean global path switches per run of `method` over the worlds `keep` accepts (runs below
+/// `per_world`); None if there are none or one of them did not count its switches.
+fn mean_switches(runs: &Runs, method: &str, keep: impl Fn(&str) -> bool, per_world: u64) -> Option<f64> {
+    let counts: Option<Vec<u64>> = runs
+        .iter()
+        .filter(|((m, w, r), _)| m == method && keep(w) && *r < per_world)
+        .map(|(_, v)| v.plan_switches)
+        .collect();
+    counts.filter(|c| !c.is_empty()).map(|c| c.iter().sum::<u64>() as f64 / c.len() as f64)
 }
 
 fn summary_of(method: &str, runs: &Runs, worlds: &BTreeSet<String>, per_world: u64) -> Summary {

@@ -261,8 +261,8 @@ impl MoveBase {
         &self.params
     }
     /// navfn's work counters (plans reused, propagations, cell updates).
-    pub fn navfn_stats(&self) -> (u64, crate::navfn::NavFnStats) {
-        (self.navfn.reused, self.navfn.stats)
+    pub fn navfn_stats(&self) -> crate::navfn::NavFnStats {
+        self.navfn.stats
     }
 
     /// The newest navfn plan (odom frame).

@@ -34,6 +34,8 @@ pub enum PlanError {
 /// Work counters of a [`NavFn`], for benchmarks.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct NavFnStats {
+    /// Plans answered from the cache.
+    pub reused: u64,
     pub propagations: u64,
     pub cell_updates: u64,
 }
@@ -53,9 +55,8 @@ pub struct NavFn {
     /// `(robot cell, goal cell)` of the last successful propagation, valid while `costarr` is
     /// unchanged: the plan is a pure function of the three, so it is reused.
     cached: Option<(usize, usize)>,
-    /// Plans answered from the cache (statistics).
-    pub reused: u64,
-    /// Statistics: propagations run and cell updates (`updateCell` calls) they made.
+    /// Statistics: plans reused, propagations run and the cell updates (`updateCell` calls)
+    /// they made.
     pub stats: NavFnStats,
     /// Straightforward mode for equivalence tests: translate the whole map, reset every array and
     /// propagate afresh on every call, as navfn does.
@@ -160,7 +161,7 @@ impl NavFn {
         let (gx, gy) = costmap.world_to_map(goal[0], goal[1]).ok_or(PlanError::GoalOffMap)?;
         let key = (ry * nx + rx, gy * nx + gx);
         if self.cached == Some(key) {
-            self.reused += 1;
+            self.stats.reused += 1;
         } else {
             self.cached = None;
             self.reset_touched();
@@ -606,12 +607,12 @@ mod tests {
         let mut nf = NavFn::new();
         let a = nf.make_plan(&mut map, None, [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
         let b = nf.make_plan(&mut map, Some([0, 0, 60, 60]), [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
-        assert_eq!((a.clone(), nf.reused), (b, 1));
+        assert_eq!((a.clone(), nf.stats.reused), (b, 1));
         for y in 10..50 {
             map.set_cost(30, y, LETHAL);
         }
         let c = nf.make_plan(&mut map, Some([30, 10, 31, 50]), [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap();
-        assert_eq!(nf.reused, 1);
+        assert_eq!(nf.stats.reused, 1);
         assert_ne!(a, c);
         assert_eq!(c, NavFn::new().make_plan(&mut map.clone(), None, [0.5, 1.5], [2.5, 1.4, 0.0]).unwrap());
     }

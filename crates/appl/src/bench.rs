@@ -222,7 +222,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         successes += sim.record().success as usize;
         stack_seconds += sim.time();
         // `reset` rebuilds move_base (and its navfn), so the counters are read per episode.
-        let (_, stats) = nav.move_base.navfn_stats();
+        let stats = nav.move_base.navfn_stats();
         propagations += stats.propagations;
         cell_updates += stats.cell_updates;
     }

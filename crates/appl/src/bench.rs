@@ -5,8 +5,8 @@ use appl_nav::move_base::NavConfig;
 use appl_nav::navigator::{Navigator, Phase, Planner};
 use appl_nav::params::ParamSet;
 use appl_sim::{FollowConfig, PathFollower, Sim, SimConfig};
-use appl_world::Pose2;
 use appl_world::spec::WorldSpec;
+use appl_world::{Pose2, World};
 use clap::Args;
 use std::time::Instant;
 
@@ -33,14 +33,14 @@ pub struct BenchArgs {
 struct Report {
     worlds: usize,
     /// Mean cost of one noiseless 720-beam scan at poses along each world's BARN path, µs.
-    scan_us: f64,
+    scan_us: Option<f64>,
     scans_timed: usize,
     /// Mean cost of one `Sim::step` (one 50 ms control period: physics substeps, collision checks,
     /// one scan), µs, over whole path-follower episodes with default noise.
-    sim_step_us: f64,
+    sim_step_us: Option<f64>,
     sim_steps_timed: usize,
     /// Simulated seconds per wall second of the simulator alone.
-    sim_realtime_factor: f64,
+    sim_realtime_factor: Option<f64>,
     /// Whole stack (simulator + move_base + navfn + DWA) with θ1, simulated seconds per wall second.
     realtime_factor: f64,
     /// Mean cost per 50 ms tick of each part of the whole-stack runs, µs.
@@ -130,31 +130,31 @@ struct PartCosts {
     dwa_and_move_base: f64,
 }
 
-pub fn run(args: &BenchArgs) -> Result<()> {
-    anyhow::ensure!(args.repeats >= 1, "--repeats must be at least 1");
-    let spec: WorldSpec = args.worlds.parse()?;
-    let worlds = spec.load()?;
-    let laser = appl_sim::Laser::new(SimConfig::noiseless().laser);
+/// The best of `repeats` passes: mean cost of one item, µs, and how many were timed.
+#[derive(Clone, Copy)]
+struct Cost {
+    us: f64,
+    timed: usize,
+}
 
-    // Scans along each world's path, heading along the path.
-    let mut cases = Vec::new();
-    for w in &worlds {
-        let index = w.index();
-        let pts = w.path_points();
-        let poses: Vec<Pose2> = pts
-            .windows(2)
-            .map(|p| Pose2::new(p[0][0], p[0][1], (p[1][1] - p[0][1]).atan2(p[1][0] - p[0][0])))
-            .collect();
-        cases.push((index, poses));
-    }
-    if args.stack_only {
-        cases.clear();
-    }
+/// Noiseless 720-beam scans at poses along each world's BARN path, heading along the path.
+fn scan_cost(worlds: &[World], repeats: usize) -> Cost {
+    let laser = appl_sim::Laser::new(SimConfig::noiseless().laser);
+    let cases: Vec<_> = worlds
+        .iter()
+        .map(|w| {
+            let poses: Vec<Pose2> = w
+                .path_points()
+                .windows(2)
+                .map(|p| Pose2::new(p[0][0], p[0][1], (p[1][1] - p[0][1]).atan2(p[1][0] - p[0][0])))
+                .collect();
+            (w.index(), poses)
+        })
+        .collect();
     let mut ranges = Vec::with_capacity(720);
-    let mut scan_best = f64::INFINITY;
-    let mut scans = 0;
-    for _ in 0..args.repeats {
-        scans = 0;
+    let mut best = Cost { us: f64::INFINITY, timed: 0 };
+    for _ in 0..repeats {
+        let mut scans = 0;
         let t0 = Instant::now();
         for (index, poses) in &cases {
             for p in poses {
@@ -163,18 +163,26 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 scans += 1;
             }
         }
-        scan_best = scan_best.min(t0.elapsed().as_secs_f64() * 1e6 / scans as f64);
+        best = Cost { us: best.us.min(t0.elapsed().as_secs_f64() * 1e6 / scans as f64), timed: scans };
     }
+    best
+}
 
-    let mut step_best = f64::INFINITY;
-    let mut steps = 0;
-    let mut sim_seconds = 0.0;
+/// `Sim::step` alone, over whole path-follower episodes with default noise.
+#[derive(Clone, Copy)]
+struct SimCost {
+    us: f64,
+    timed: usize,
+    /// Simulated seconds per wall second.
+    realtime_factor: f64,
+}
+
+fn sim_step_cost(worlds: &[World], repeats: usize) -> Result<SimCost> {
     let mut sim = Sim::new(SimConfig::default())?;
-    for _ in 0..args.repeats {
-        steps = 0;
-        sim_seconds = 0.0;
-        let mut wall = 0.0;
-        for (k, w) in worlds.iter().enumerate().filter(|_| !args.stack_only) {
+    let mut best = SimCost { us: f64::INFINITY, timed: 0, realtime_factor: 0.0 };
+    for _ in 0..repeats {
+        let (mut steps, mut sim_seconds, mut wall) = (0, 0.0, 0.0);
+        for (k, w) in worlds.iter().enumerate() {
             let mut obs = sim.reset(w, k as u64);
             let mut follower = PathFollower::new(w, FollowConfig::default(), &sim.config().laser);
             while !sim.status().is_done() {
@@ -187,8 +195,23 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             }
             sim_seconds += sim.time();
         }
-        step_best = step_best.min(wall * 1e6 / steps as f64);
+        let us = wall * 1e6 / steps as f64;
+        if us < best.us {
+            best = SimCost { us, timed: steps, realtime_factor: sim_seconds / wall };
+        }
     }
+    Ok(best)
+}
+
+pub fn run(args: &BenchArgs) -> Result<()> {
+    anyhow::ensure!(args.repeats >= 1, "--repeats must be at least 1");
+    let spec: WorldSpec = args.worlds.parse()?;
+    let worlds = spec.load()?;
+    let (scan, sim_alone) = if args.stack_only {
+        (None, None)
+    } else {
+        (Some(scan_cost(&worlds, args.repeats)), Some(sim_step_cost(&worlds, args.repeats)?))
+    };
     // The whole stack with θ1, one episode per world, phases timed at their boundaries.
     let sim_cfg = SimConfig::default();
     let mut sim = Sim::new(sim_cfg.clone())?;
@@ -248,11 +271,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     let report = Report {
         worlds: worlds.len(),
-        scan_us: scan_best,
-        scans_timed: scans,
-        sim_step_us: step_best,
-        sim_steps_timed: steps,
-        sim_realtime_factor: sim_seconds / (step_best * 1e-6 * steps as f64),
+        scan_us: scan.map(|c| c.us),
+        scans_timed: scan.map_or(0, |c| c.timed),
+        sim_step_us: sim_alone.map(|c| c.us),
+        sim_steps_timed: sim_alone.map_or(0, |c| c.timed),
+        sim_realtime_factor: sim_alone.map(|c| c.realtime_factor),
         realtime_factor: stack_seconds / stack_wall,
         per_tick_us,
         stack_ticks_timed: ticks,
@@ -271,9 +294,13 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         println!("worlds                {}", report.worlds);
-        println!("720-beam scan         {:.2} µs  ({} scans)", report.scan_us, report.scans_timed);
-        println!("simulator step (50 ms) {:.2} µs  ({} steps)", report.sim_step_us, report.sim_steps_timed);
-        println!("simulator alone       {:.0}× real time", report.sim_realtime_factor);
+        if let Some(us) = report.scan_us {
+            println!("720-beam scan         {us:.2} µs  ({} scans)", report.scans_timed);
+        }
+        if let (Some(us), Some(rf)) = (report.sim_step_us, report.sim_realtime_factor) {
+            println!("simulator step (50 ms) {us:.2} µs  ({} steps)", report.sim_steps_timed);
+            println!("simulator alone       {rf:.0}× real time");
+        }
         let p = &report.per_tick_us;
         println!(
             "whole stack (θ1)      {:.1}× real time over {} ticks, success {:.0}%",

@@ -209,8 +209,7 @@ impl NavFn {
     /// Every potential write goes through here, which widens the range the next reset fills.
     #[inline]
     fn set_pot(&mut self, k: usize, p: f32) {
-        self.pot_written.0 = self.pot_written.0.min(k);
-        self.pot_written.1 = self.pot_written.1.max(k);
+        widen(&mut self.pot_written, k);
         self.pot[k] = p;
     }
 
@@ -419,6 +418,13 @@ impl Costs<'_> {
     }
 }
 
+/// Widens the written index range `[lo, hi]` to cover `k`.
+#[inline(always)]
+fn widen(range: &mut (usize, usize), k: usize) {
+    range.0 = range.0.min(k);
+    range.1 = range.1.max(k);
+}
+
 /// One propagation cycle's view of navfn's arrays: `updateCell` without bounds checks.
 ///
 /// Only interior cells ever enter the buffers: the border is translated to `COST_OBS` and `push`
@@ -472,8 +478,7 @@ impl Wave<'_> {
         let old = unsafe { self.pot.get_unchecked_mut(n) };
         if pot < *old {
             *old = pot;
-            self.written.0 = self.written.0.min(n);
-            self.written.1 = self.written.1.max(n);
+            widen(self.written, n);
             let target = if pot < threshold { &mut *self.next } else { &mut *self.over };
             // Branch-free pushes (which neighbours qualify is unpredictable): write the slot
             // past the end, keep it only when the neighbour qualifies. The buffers always have

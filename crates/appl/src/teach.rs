@@ -143,12 +143,11 @@ fn new_session(args: &TeachArgs) -> Result<Prepared> {
     let mode: Mode =
         args.mode.as_deref().unwrap_or("negative-only").parse().map_err(anyhow::Error::msg).context("--mode")?;
     let library = args.learner.library()?;
-    let mut hyper = teach_hyper(method);
-    if let Some(p) = &args.learner.hyper {
-        hyper = crate::train::load_hyper(hyper, p, Hyper::validate)?;
-        if hyper.method != method || hyper.levels != Levels::Discrete(2) {
-            bail!("--hyper {}: method comes from --method, and teaching feedback has 2 levels", p.display());
-        }
+    let hyper = args.learner.hyper(teach_hyper(method), Hyper::validate)?;
+    if let Some(p) = &args.learner.hyper
+        && (hyper.method != method || hyper.levels != Levels::Discrete(2))
+    {
+        bail!("--hyper {}: method comes from --method, and teaching feedback has 2 levels", p.display());
     }
     // One world; checked before anything is written.
     let worlds = args.world.parse::<appl_world::spec::WorldSpec>()?.load()?;

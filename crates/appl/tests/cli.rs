@@ -212,6 +212,53 @@ fn run_prints_one_json_line_per_run_identical_for_any_thread_count() {
 }
 
 #[test]
+fn bench_stack_only_reports_every_part_of_the_stack_and_skips_the_rest() {
+    let out = appl(&["bench", "--worlds", "barn:250", "--repeats", "1", "--stack-only", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let r: serde_json::Value = serde_json::from_str(stdout(&out).trim()).expect("one JSON object");
+    assert!(r["realtime_factor"].as_f64().unwrap() > 0.0);
+    assert!(r["stack_ticks_timed"].as_u64().unwrap() > 0);
+    for part in ["sim_and_laser", "scan_projection", "local_costmap", "global_costmap", "navfn", "dwa_and_move_base"] {
+        assert!(r["per_tick_us"][part].as_f64().unwrap() > 0.0, "{part} in {r}");
+    }
+    assert!(r["navfn_propagations_per_tick"].as_f64().unwrap() > 0.0);
+    assert!(r["navfn_cell_updates_per_propagation"].as_f64().unwrap() > 0.0);
+    for skipped in ["scan_us", "sim_step_us", "sim_realtime_factor", "update_steps_per_s", "train_feedback_per_s"] {
+        assert!(r[skipped].is_null(), "{skipped} should be skipped: {r}");
+    }
+}
+
+#[test]
+fn teach_refuses_hyperparameters_that_contradict_its_method_or_binary_feedback() {
+    let dir = temp_dir("teach-hyper");
+    let hyper = dir.join("h.toml");
+    for (text, method) in [("levels = { discrete = 3 }\n", "apple-disc"), ("method = \"apple-cont\"\n", "apple-disc")] {
+        std::fs::write(&hyper, text).unwrap();
+        // Spawned with a deadline: were the check gone, teach would start serving and never exit.
+        let mut child = Command::new(env!("CARGO_BIN_EXE_appl"))
+            .args(["teach", "--method", method, "--hyper", hyper.to_str().unwrap(), "--port", "0"])
+            .args(["--out", dir.join("session").to_str().unwrap()])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        while child.try_wait().unwrap().is_none() {
+            if std::time::Instant::now() > deadline {
+                child.kill().ok();
+                panic!("teach accepted {text:?} and started a session");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        let o = child.wait_with_output().unwrap();
+        assert!(!o.status.success());
+        assert!(stderr(&o).contains("teaching feedback has 2 levels"), "{text}: {}", stderr(&o));
+        assert!(!dir.join("session").join("session.jsonl").exists(), "nothing written for a refused session");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn run_rejects_bad_parameters_naming_the_field() {
     for (params, needle) in [
         ("max_vel_x=nan", "max_vel_x"),

@@ -273,13 +273,15 @@ pub fn check(
     for l in levels {
         for m in [disc(l), cont(l)] {
             let Some(c) = get(&m, DEFAULT) else { continue };
-            for w in c.worlds.iter().filter(|w| w.verdict != crate::stats::Verdict::Worse) {
-                elsewhere.extend(switches(&m, &w.world));
-            }
-            for w in c.worlds.iter().filter(|w| w.verdict == crate::stats::Verdict::Worse) {
+            for w in &c.worlds {
+                let own = switches(&m, &w.world);
+                if w.verdict != crate::stats::Verdict::Worse {
+                    elsewhere.extend(own);
+                    continue;
+                }
                 losses += 1;
-                in_losses.extend(switches(&m, &w.world));
-                match (switches(&m, &w.world), switches(DEFAULT, &w.world)) {
+                in_losses.extend(own);
+                match (own, switches(DEFAULT, &w.world)) {
                     (Some(a), Some(b)) => {
                         if a >= SWITCHING_LOSS_MIN_SWITCHES && a > b {
                             switching += 1;

@@ -67,6 +67,16 @@ fn main() {
         unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
     }
     let cli = Cli::parse();
+    // A closed stdout (`appl run … | head -1`) ends the process quietly, as it does any Unix
+    // filter, instead of every `println!` panicking on EPIPE. Not for the teaching server: its
+    // sockets are written with writev, which would raise SIGPIPE when a browser goes away.
+    #[cfg(unix)]
+    if !matches!(cli.command, Some(Command::Teach(_))) {
+        // SAFETY: no other thread exists yet, and SIG_DFL is a valid disposition for SIGPIPE.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
     let result = match cli.command {
         None => commands::main_job(),
         Some(Command::Reproduce(args)) => reproduce::reproduce(&args),

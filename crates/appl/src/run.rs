@@ -29,6 +29,10 @@ pub struct RunArgs {
     /// Runs per world.
     #[arg(long, default_value_t = 1)]
     pub runs: u64,
+    /// Index of each world's first run: runs K … K + runs − 1. Seeds are per (world, run), so
+    /// `--first-run 9 --runs 1` replays run 9 of a pass alone (e.g. to `--trace` it).
+    #[arg(long, default_value_t = 0)]
+    pub first_run: u64,
     /// Base seed; run r in world w uses a seed derived from (seed, w, r).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -185,9 +189,14 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if args.runs == 0 {
         bail!("--runs must be at least 1");
     }
-    let jobs: Vec<(usize, u64)> = (0..worlds.len()).flat_map(|w| (0..args.runs).map(move |r| (w, r))).collect();
+    let last_run = args.first_run.checked_add(args.runs).context("--first-run + --runs overflows")?;
+    let jobs: Vec<(usize, u64)> =
+        (0..worlds.len()).flat_map(|w| (args.first_run..last_run).map(move |r| (w, r))).collect();
     if args.trace.is_some() && jobs.len() != 1 {
-        bail!("--trace records one run: give one world and --runs 1 (got {} runs)", jobs.len());
+        bail!(
+            "--trace records one run: give one world and --runs 1, with --first-run K for run K (got {} runs)",
+            jobs.len()
+        );
     }
     let sim_cfg = args.stack.sim();
     let nav_cfg = args.stack.nav()?;

@@ -203,6 +203,11 @@ fn run_prints_one_json_line_per_run_identical_for_any_thread_count() {
         assert_eq!(l["method"], "theta1");
     }
     assert_ne!(lines[0]["seed"], lines[1]["seed"], "each run has its own seed");
+    // A later run replayed alone is the same run.
+    let second =
+        appl(&["run", "--world", "barn:5", "--params", "default", "--first-run", "1", "--seed", "4", "--json"]);
+    assert!(second.status.success(), "{}", stderr(&second));
+    assert_eq!(stdout(&second).lines().next().unwrap(), one.lines().nth(3).unwrap(), "barn:5 run 1 alone");
     assert_eq!(lines[4]["summary"]["runs"], 4);
     let barn_lines = std::fs::read_to_string(&barn).unwrap();
     let first: Vec<&str> = barn_lines.lines().next().unwrap().split(' ').collect();
@@ -256,6 +261,27 @@ fn teach_refuses_hyperparameters_that_contradict_its_method_or_binary_feedback()
         assert!(!dir.join("session").join("session.jsonl").exists(), "nothing written for a refused session");
     }
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[cfg(unix)]
+#[test]
+fn a_reader_that_stops_early_ends_the_run_quietly_without_a_panic() {
+    use std::io::BufRead;
+    use std::os::unix::process::ExitStatusExt;
+    // `appl run … | head -1`: the later lines meet a closed pipe.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_appl"))
+        .args(["run", "--world", "barn:1", "--runs", "3", "--threads", "1", "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut first).unwrap();
+    assert!(first.starts_with("{\"method\""), "{first}");
+    // The reader is dropped here: the pipe is closed before run 1 finishes.
+    let o = child.wait_with_output().unwrap();
+    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    assert_eq!(o.status.signal(), Some(13), "ended by SIGPIPE, as a Unix filter is: {:?}", o.status);
 }
 
 #[test]

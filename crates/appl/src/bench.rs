@@ -171,15 +171,14 @@ fn scan_cost(worlds: &[World], repeats: usize) -> Cost {
 /// `Sim::step` alone, over whole path-follower episodes with default noise.
 #[derive(Clone, Copy)]
 struct SimCost {
-    us: f64,
-    timed: usize,
+    step: Cost,
     /// Simulated seconds per wall second.
     realtime_factor: f64,
 }
 
 fn sim_step_cost(worlds: &[World], repeats: usize) -> Result<SimCost> {
     let mut sim = Sim::new(SimConfig::default())?;
-    let mut best = SimCost { us: f64::INFINITY, timed: 0, realtime_factor: 0.0 };
+    let mut best = SimCost { step: Cost { us: f64::INFINITY, timed: 0 }, realtime_factor: 0.0 };
     for _ in 0..repeats {
         let (mut steps, mut sim_seconds, mut wall) = (0, 0.0, 0.0);
         for (k, w) in worlds.iter().enumerate() {
@@ -196,8 +195,8 @@ fn sim_step_cost(worlds: &[World], repeats: usize) -> Result<SimCost> {
             sim_seconds += sim.time();
         }
         let us = wall * 1e6 / steps as f64;
-        if us < best.us {
-            best = SimCost { us, timed: steps, realtime_factor: sim_seconds / wall };
+        if us < best.step.us {
+            best = SimCost { step: Cost { us, timed: steps }, realtime_factor: sim_seconds / wall };
         }
     }
     Ok(best)
@@ -273,8 +272,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         worlds: worlds.len(),
         scan_us: scan.map(|c| c.us),
         scans_timed: scan.map_or(0, |c| c.timed),
-        sim_step_us: sim_alone.map(|c| c.us),
-        sim_steps_timed: sim_alone.map_or(0, |c| c.timed),
+        sim_step_us: sim_alone.map(|c| c.step.us),
+        sim_steps_timed: sim_alone.map_or(0, |c| c.step.timed),
         sim_realtime_factor: sim_alone.map(|c| c.realtime_factor),
         realtime_factor: stack_seconds / stack_wall,
         per_tick_us,

@@ -257,6 +257,14 @@ impl MoveBase {
     pub fn goal_status(&self) -> GoalStatus {
         self.goal_status
     }
+    /// The entry of the recovery list that the next CLEARING runs (spec §4.5).
+    pub fn recovery_index(&self) -> usize {
+        self.recovery_index
+    }
+    /// Why the latest recoveries were triggered.
+    pub fn trigger(&self) -> Trigger {
+        self.trigger
+    }
     pub fn params(&self) -> &ParamSet {
         &self.params
     }

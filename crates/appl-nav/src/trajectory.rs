@@ -209,6 +209,24 @@ impl TrajectoryPlanner {
         (self.pdist, self.gdist, self.cfg.occdist_scale)
     }
 
+    /// The oscillation flags of spec §3.2.6, as the names in the source have them.
+    pub fn rotating_left(&self) -> bool {
+        self.rotating_left
+    }
+    pub fn rotating_right(&self) -> bool {
+        self.rotating_right
+    }
+    pub fn stuck_left(&self) -> bool {
+        self.stuck_left
+    }
+    pub fn stuck_right(&self) -> bool {
+        self.stuck_right
+    }
+    /// Whether the planner is in escape mode (spec §3.2.5 E): forward samples are skipped.
+    pub fn escaping(&self) -> bool {
+        self.escaping
+    }
+
     /// `updatePlan`: store the cropped plan and its last point as the final goal.
     pub fn update_plan(&mut self, plan: &[PlanPose]) {
         self.plan.clear();
@@ -724,6 +742,16 @@ impl LocalPlanner {
 
     pub fn is_goal_reached(&self) -> bool {
         self.reached_goal
+    }
+
+    /// Whether rotate-to-goal has begun (spec §3.2.9: no more stopping first).
+    pub fn rotating_to_goal(&self) -> bool {
+        self.rotating_to_goal
+    }
+
+    /// Whether the xy goal tolerance is latched (only with `latch_xy_goal_tolerance`).
+    pub fn xy_tolerance_latched(&self) -> bool {
+        self.xy_tolerance_latch
     }
 
     /// `reconfigureCB` clears the goal flag after every parameter change.

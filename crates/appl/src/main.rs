@@ -5,6 +5,7 @@ mod bench;
 mod commands;
 mod compare;
 mod curve;
+mod figures;
 mod files;
 mod reproduce;
 mod run;
@@ -57,6 +58,9 @@ enum Command {
     Compare(compare::CompareArgs),
     /// Measure the simulator's hot paths (single-threaded, release build).
     Bench(bench::BenchArgs),
+    /// Re-derive the README's published figures from the committed result files (`docs/results`),
+    /// print each with its source; `--check README.md` fails naming every figure it gets wrong.
+    Figures(figures::FiguresArgs),
 }
 
 fn main() {
@@ -90,6 +94,7 @@ fn main() {
         Some(Command::Render(args)) => commands::render(&args),
         Some(Command::Bench(args)) => bench::run(&args),
         Some(Command::Compare(args)) => compare::run(&args),
+        Some(Command::Figures(args)) => figures::run(&args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

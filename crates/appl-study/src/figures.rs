@@ -1,0 +1,760 @@
+//! The README's published figures, re-derived from the committed result files (`docs/results/`).
+//!
+//! Each [`Block`] is the text of one README passage — a paragraph, a table, a sentence — with
+//! its numbers as [`Figure`]s computed from the files they come from; the words around them are
+//! the README's own. [`readme::check`] compares the marked blocks of a Markdown file with them
+//! figure by figure, [`readme::rewrite`] writes them in. `appl figures` is the command.
+//!
+//! Not derived here, because no committed file holds what they come from: the benchmark
+//! timings, the teaching session's trial times, APPLR's untrained actor, the per-set shares of
+//! single traced runs (barn:0, barn:100) and the quick study's wall time.
+
+pub mod readme;
+pub mod runs;
+
+use crate::claims::{self, ClaimVerdict};
+use crate::compare::{Comparison, RunTime, compare};
+use crate::stats::Verdict;
+use runs::{Run, RunFile, read_json, read_runs};
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+pub use readme::{InFile, Mismatch, check, marked_blocks, rewrite};
+
+/// Why the figures cannot be derived, or a file's markers read.
+#[derive(Debug, thiserror::Error)]
+pub enum FiguresError {
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path} line {line}: {message}")]
+    Line { path: String, line: usize, message: String },
+    #[error("{path}: `{field}` {message}")]
+    Field { path: String, field: String, message: String },
+    #[error("{path}: {message}")]
+    Data { path: String, message: String },
+    #[error("{path} line {line}: {message}")]
+    Marker { path: String, line: usize, message: String },
+}
+
+/// One number (or short phrase) of the README and the files it is computed from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Figure {
+    /// Name within its block, e.g. `success` or `disc.wall-time`.
+    pub name: String,
+    /// As the README prints it.
+    pub value: String,
+    /// The result files it is computed from, as the results directory was named.
+    pub sources: Vec<String>,
+}
+
+/// A piece of a block: the README's words, or a figure.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Piece {
+    Text(String),
+    Figure(Figure),
+}
+
+/// One README passage with its figures.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Block {
+    /// The marker name: `<!-- figure:NAME -->` … `<!-- /figure:NAME -->`.
+    pub name: &'static str,
+    pub pieces: Vec<Piece>,
+}
+
+impl Block {
+    /// The passage as the README should read.
+    pub fn render(&self) -> String {
+        self.pieces
+            .iter()
+            .map(|p| match p {
+                Piece::Text(t) => t.as_str(),
+                Piece::Figure(f) => f.value.as_str(),
+            })
+            .collect()
+    }
+
+    pub fn figures(&self) -> impl Iterator<Item = &Figure> {
+        self.pieces.iter().filter_map(|p| match p {
+            Piece::Figure(f) => Some(f),
+            Piece::Text(_) => None,
+        })
+    }
+}
+
+/// Builds a block piece by piece; figures take the sources named last.
+struct Builder {
+    block: Block,
+    sources: Vec<String>,
+}
+
+impl Builder {
+    fn new(name: &'static str) -> Self {
+        Builder { block: Block { name, pieces: Vec::new() }, sources: Vec::new() }
+    }
+    fn from(&mut self, sources: &[&str]) -> &mut Self {
+        self.sources = sources.iter().map(|s| s.to_string()).collect();
+        self
+    }
+    fn text(&mut self, text: &str) -> &mut Self {
+        self.block.pieces.push(Piece::Text(text.to_string()));
+        self
+    }
+    fn fig(&mut self, name: &str, value: impl ToString) -> &mut Self {
+        let figure = Figure { name: name.to_string(), value: value.to_string(), sources: self.sources.clone() };
+        self.block.pieces.push(Piece::Figure(figure));
+        self
+    }
+    fn build(&mut self) -> Block {
+        std::mem::replace(&mut self.block, Block { name: "", pieces: Vec::new() })
+    }
+}
+
+/// The committed result files, relative to the results directory.
+pub mod files {
+    pub const DEFAULT_ALL: &str = "default-dwa-barn-all-10runs.jsonl";
+    pub const DEFAULT_ALL_BARN: &str = "default-dwa-barn-all-10runs.barn.txt";
+    pub const THETA4_ALL: &str = "theta4-barn-all-10runs.jsonl";
+    pub const THETA3_ALL: &str = "theta3-barn-all-10runs.jsonl";
+    pub const APPLE_DISC_RUNS: &str = "apple/apple-disc-l3-20k-barn-test-10runs.jsonl";
+    pub const APPLE_DISC_MODEL: &str = "apple/disc-l3/model.json";
+    pub const APPLE_CONT_RUNS: &str = "apple/apple-cont-linf-20k-barn-test-10runs.jsonl";
+    pub const APPLE_CONT_MODEL: &str = "apple/cont-linf/model.json";
+    pub const APPLI_RUNS: &str = "baselines/appli-barn-test-10runs.jsonl";
+    pub const APPLI_MODEL: &str = "baselines/appli/model.json";
+    pub const APPLI_CONTEXTS: &str = "baselines/appli/contexts.json";
+    pub const APPLR_RUNS: &str = "baselines/applr-barn-test-10runs.jsonl";
+    pub const APPLR_MODEL: &str = "baselines/applr/model.json";
+    pub const QUICK_RUNS: &str = "reproduce-quick/runs.jsonl";
+    pub const QUICK_SUMMARY: &str = "reproduce-quick/summary.json";
+}
+
+/// BARN's time limit: a failed run counts as this long, s.
+const TIME_LIMIT_S: f64 = 100.0;
+/// The README's significance level for per-world Welch tests.
+const ALPHA: f64 = 0.05;
+
+/// Outcome counts and means over a set of runs.
+struct Outcomes {
+    runs: usize,
+    successes: usize,
+    collided: Vec<String>,
+    timeouts: usize,
+    mean_time_success: f64,
+    mean_time_fail_at_limit: f64,
+    mean_score: f64,
+    never_solved: usize,
+    recoveries: u64,
+}
+
+fn outcomes(runs: &[&Run]) -> Outcomes {
+    let n = runs.len() as f64;
+    let successes: Vec<&&Run> = runs.iter().filter(|r| r.success).collect();
+    let mut solved: BTreeMap<&str, bool> = BTreeMap::new();
+    for r in runs {
+        *solved.entry(&r.world).or_default() |= r.success;
+    }
+    Outcomes {
+        runs: runs.len(),
+        successes: successes.len(),
+        collided: runs.iter().filter(|r| r.collided).map(|r| r.world.clone()).collect(),
+        timeouts: runs.iter().filter(|r| r.timeout).count(),
+        mean_time_success: successes.iter().map(|r| r.time_s).sum::<f64>() / successes.len() as f64,
+        mean_time_fail_at_limit: runs
+            .iter()
+            .map(|r| if r.success { r.time_s.min(TIME_LIMIT_S) } else { TIME_LIMIT_S })
+            .sum::<f64>()
+            / n,
+        mean_score: runs.iter().map(|r| r.nav_metric).sum::<f64>() / n,
+        never_solved: solved.values().filter(|s| !**s).count(),
+        recoveries: runs.iter().map(|r| r.recoveries).sum(),
+    }
+}
+
+impl Outcomes {
+    fn share(&self, count: usize) -> f64 {
+        100.0 * count as f64 / self.runs as f64
+    }
+    fn success(&self) -> String {
+        format!("{:.1}", self.share(self.successes))
+    }
+    fn timeout(&self) -> String {
+        format!("{:.1}", self.share(self.timeouts))
+    }
+    fn collision(&self, decimals: usize) -> String {
+        format!("{:.*}", decimals, self.share(self.collided.len()))
+    }
+    fn time(&self) -> String {
+        format!("{:.2}", self.mean_time_success)
+    }
+    fn time_fail(&self) -> String {
+        format!("{:.2}", self.mean_time_fail_at_limit)
+    }
+    fn score(&self) -> String {
+        format!("{:.3}", self.mean_score)
+    }
+    /// ` (two runs, both in barn:197)`, ` (one run)` or nothing.
+    fn collision_note(&self) -> String {
+        let worlds: BTreeSet<&str> = self.collided.iter().map(String::as_str).collect();
+        let n = self.collided.len();
+        match (n, worlds.len()) {
+            (0, _) => String::new(),
+            (1, _) => " (one run)".into(),
+            (2, 1) => format!(" (two runs, both in {})", self.collided[0]),
+            (_, 1) => format!(" ({} runs, all in {})", number_word(n), self.collided[0]),
+            _ => format!(" ({} runs, in {})", number_word(n), worlds.into_iter().collect::<Vec<_>>().join(", ")),
+        }
+    }
+    /// The sentence after a table: `No run collided.` or how many did.
+    fn collided_sentence(all: &[&Outcomes]) -> String {
+        match all.iter().map(|o| o.collided.len()).sum::<usize>() {
+            0 => "No run collided.".into(),
+            1 => "One run collided.".into(),
+            n => format!("{} runs collided.", capitalised(&number_word(n))),
+        }
+    }
+}
+
+fn number_word(n: usize) -> String {
+    const WORDS: [&str; 11] = ["no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten"];
+    WORDS.get(n).map_or_else(|| n.to_string(), |w| w.to_string())
+}
+
+fn capitalised(s: &str) -> String {
+    let mut c = s.chars();
+    c.next().map_or_else(String::new, |first| first.to_uppercase().chain(c).collect())
+}
+
+/// `15 000`: thousands separated by a space, as the README writes budgets.
+fn grouped(n: u64) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, ch) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(' ');
+        }
+        out.push(ch);
+    }
+    out
+}
+
+fn minutes(seconds: f64) -> String {
+    format!("{:.1}", seconds / 60.0)
+}
+
+fn percent0(share: f64) -> String {
+    format!("{:.0}", 100.0 * share)
+}
+
+fn times(runs: &[&Run]) -> Vec<RunTime> {
+    runs.iter().map(|r| RunTime { world: r.world.clone(), success: r.success, time_s: r.time_s }).collect()
+}
+
+fn compared(a: &[&Run], b: &[&Run], a_path: &str) -> Result<Comparison, FiguresError> {
+    compare(&times(a), &times(b), TIME_LIMIT_S, ALPHA)
+        .map_err(|e| FiguresError::Data { path: a_path.to_string(), message: e.to_string() })
+}
+
+fn all(file: &RunFile) -> Vec<&Run> {
+    file.runs.iter().collect()
+}
+
+/// Every block the README's published figures live in, derived from the files under `results`.
+pub fn derive(results: &Path) -> Result<Vec<Block>, FiguresError> {
+    let default_all = read_runs(results, files::DEFAULT_ALL)?;
+    default_all.require_method(claims::DEFAULT)?;
+    runs::check_barn_lines(results, files::DEFAULT_ALL_BARN, &default_all)?;
+    let theta4 = read_runs(results, files::THETA4_ALL)?;
+    theta4.require_method("theta4")?;
+    let theta3 = read_runs(results, files::THETA3_ALL)?;
+    theta3.require_method("theta3")?;
+    // Every pass ran each (world, run) with Default's seed for it.
+    theta3.paired_with(&default_all)?;
+    let test = TestWorldRuns::read(results, &default_all)?;
+    Ok(vec![
+        default_dwa(&default_all)?,
+        theta4_theta3(&default_all, &theta4, &theta3)?,
+        apple_test(&test)?,
+        baselines_test(results, &test)?,
+        baselines_cross(&test)?,
+        quick_switching(results)?,
+    ])
+}
+
+fn default_dwa(file: &RunFile) -> Result<Block, FiguresError> {
+    let o = outcomes(&all(file));
+    let recoveries = if o.recoveries == 0 {
+        "no recovery ever ran".to_string()
+    } else {
+        format!("recoveries ran {} times", o.recoveries)
+    };
+    let mut b = Builder::new("default-dwa");
+    b.from(&[&file.path])
+        .text("\n`appl run --world barn:all --params default --runs ")
+        .fig("runs-per-world", file.runs_per_world()?)
+        .text(" --seed 0` (")
+        .fig("runs", o.runs)
+        .text(" runs, default noise):\nsuccess **")
+        .fig("success", o.success())
+        .text(" %**, collision ")
+        .fig("collision", o.collision(1))
+        .text(" %, timeout ")
+        .fig("timeout", o.timeout())
+        .text(" %; mean traversal time of successful runs\n**")
+        .fig("time", o.time())
+        .text(" s**; mean BARN score **")
+        .fig("score", o.score())
+        .text("**; ")
+        .fig("never-solved", o.never_solved)
+        .text(" worlds never solved; ")
+        .fig("recoveries", recoveries)
+        .text(
+            " (failures are\nrobots rotating in place before a gap they judge too costly, until the 100 s limit). Per-run lines:\n`docs/results/default-dwa-barn-all-10runs.jsonl` (BARN format: `…barn.txt`).\n",
+        );
+    Ok(b.build())
+}
+
+fn recovery_phrase(total: u64) -> String {
+    if total == 0 { "no recovery".into() } else { format!("{total} recoveries") }
+}
+
+fn theta4_theta3(default: &RunFile, theta4: &RunFile, theta3: &RunFile) -> Result<Block, FiguresError> {
+    let (o4, o3) = (outcomes(&all(theta4)), outcomes(&all(theta3)));
+    // θ4 against θ1 run by run (same world, run index and seed).
+    let pairs = theta4.paired_with(default)?;
+    let both: Vec<&(&Run, &Run)> = pairs.iter().filter(|(a, b)| a.success && b.success).collect();
+    let mean = |f: fn(&(&Run, &Run)) -> f64| both.iter().map(|p| f(p)).sum::<f64>() / both.len() as f64;
+    let mut successes: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
+    for (a, b) in &pairs {
+        let e = successes.entry(&a.world).or_default();
+        e.0 += a.success as usize;
+        e.1 += b.success as usize;
+    }
+    let fewer = successes.values().filter(|(a, b)| a < b).count();
+    let more = successes.values().filter(|(a, b)| a > b).count();
+    let mut b = Builder::new("theta4-theta3");
+    b.from(&[&theta4.path])
+        .text("\nθ4 (open_space), `appl run --world barn:all --params theta4 --runs ")
+        .fig("theta4.runs-per-world", theta4.runs_per_world()?)
+        .text(" --seed 0 --json` (")
+        .fig("theta4.runs", o4.runs)
+        .text("\nruns): success ")
+        .fig("theta4.success", o4.success())
+        .text(" %, collision ")
+        .fig("theta4.collision", o4.collision(2))
+        .text(" %")
+        .fig("theta4.collided-runs", o4.collision_note())
+        .text(", timeout ")
+        .fig("theta4.timeout", o4.timeout())
+        .text(" %, mean time of\nsuccesses ")
+        .fig("theta4.time", o4.time())
+        .text(" s (")
+        .fig("theta4.time-failures-at-limit", o4.time_fail())
+        .text(" s with failures at 100 s), mean score ")
+        .fig("theta4.score", o4.score())
+        .text(", ")
+        .fig("theta4.never-solved", o4.never_solved)
+        .text(" worlds never solved,\n")
+        .fig("theta4.recoveries", recovery_phrase(o4.recoveries))
+        .text(". Faster where it gets through (")
+        .from(&[&theta4.path, &default.path])
+        .fig("theta4.both-finish.time", format!("{:.2}", mean(|(a, _)| a.time_s)))
+        .text(" s against θ1's ")
+        .fig("theta4.both-finish.theta1-time", format!("{:.2}", mean(|(_, b)| b.time_s)))
+        .text(" s over the ")
+        .fig("theta4.both-finish.runs", both.len())
+        .text(" runs both\nfinish), stuck more often before gaps: fewer successes than θ1 in ")
+        .fig("theta4.worlds-fewer-successes", fewer)
+        .text(" worlds, more in ")
+        .fig("theta4.worlds-more-successes", more)
+        .text("\n(`docs/results/theta4-barn-all-10runs.jsonl`). θ3 (narrow_corridor),\n`appl run --world barn:all --params theta3 --runs ")
+        .from(&[&theta3.path])
+        .fig("theta3.runs-per-world", theta3.runs_per_world()?)
+        .text(" --seed 0 --json` (")
+        .fig("theta3.runs", o3.runs)
+        .text(" runs): success\n")
+        .fig("theta3.success", o3.success())
+        .text(" %, collision ")
+        .fig("theta3.collision", o3.collision(2))
+        .text(" %")
+        .fig("theta3.collided-runs", o3.collision_note())
+        .text(", timeout ")
+        .fig("theta3.timeout", o3.timeout())
+        .text(" %, mean time of successes ")
+        .fig("theta3.time", o3.time())
+        .text(" s (")
+        .fig("theta3.time-failures-at-limit", o3.time_fail())
+        .text(" s with\nfailures at 100 s), mean score ")
+        .fig("theta3.score", o3.score())
+        .text(", ")
+        .fig("theta3.never-solved", o3.never_solved)
+        .text(" worlds never solved, ")
+        .fig("theta3.recoveries", recovery_phrase(o3.recoveries))
+        .text(
+            " — at 0.22 m/s it is\nslow everywhere and still times out before gaps (`docs/results/theta3-barn-all-10runs.jsonl`;\nits run 0 is exactly the earlier one-run pass).\n",
+        );
+    Ok(b.build())
+}
+
+/// The 50-test-world runs of every method, and Default DWA's runs in those worlds.
+struct TestWorldRuns {
+    default_path: String,
+    default: Vec<Run>,
+    apple_disc: (RunFile, runs::Json),
+    apple_cont: (RunFile, runs::Json),
+    appli: (RunFile, runs::Json),
+    applr: (RunFile, runs::Json),
+}
+
+impl TestWorldRuns {
+    fn read(root: &Path, default_all: &RunFile) -> Result<Self, FiguresError> {
+        let method = |runs: &str, model: &str| -> Result<(RunFile, runs::Json), FiguresError> {
+            let (file, card) = (read_runs(root, runs)?, read_json(root, model)?);
+            file.require_method(card.str("name")?)?;
+            // Every method ran with Default's seed for each (world, run).
+            file.paired_with(default_all)?;
+            Ok((file, card))
+        };
+        let apple_disc = method(files::APPLE_DISC_RUNS, files::APPLE_DISC_MODEL)?;
+        let worlds: BTreeSet<String> = apple_disc.0.worlds().into_iter().map(str::to_string).collect();
+        let per_world = apple_disc.0.runs_per_world()? as u64;
+        // Default's rows cover the same runs as the methods' rows.
+        let default =
+            default_all.runs.iter().filter(|r| worlds.contains(&r.world) && r.run < per_world).cloned().collect();
+        let test = TestWorldRuns {
+            default_path: default_all.path.clone(),
+            default,
+            apple_disc,
+            apple_cont: method(files::APPLE_CONT_RUNS, files::APPLE_CONT_MODEL)?,
+            appli: method(files::APPLI_RUNS, files::APPLI_MODEL)?,
+            applr: method(files::APPLR_RUNS, files::APPLR_MODEL)?,
+        };
+        let worlds: BTreeSet<&str> = worlds.iter().map(String::as_str).collect();
+        for (file, _) in [&test.apple_cont, &test.appli, &test.applr] {
+            if file.worlds() != worlds {
+                return Err(FiguresError::Data {
+                    path: file.path.clone(),
+                    message: format!("ran other worlds than {}", test.apple_disc.0.path),
+                });
+            }
+        }
+        Ok(test)
+    }
+    fn default(&self) -> Vec<&Run> {
+        self.default.iter().collect()
+    }
+}
+
+/// `| 82.0 % | 18.0 % | 26.15 s | 39.44 s | 0.191 |`-style cells of a table row.
+fn outcome_cells(b: &mut Builder, row: &str, o: &Outcomes, with_timeout: bool) {
+    b.fig(&format!("{row}.success"), o.success()).text(" % | ");
+    if with_timeout {
+        b.fig(&format!("{row}.timeout"), o.timeout()).text(" % | ");
+    }
+    b.fig(&format!("{row}.time"), o.time())
+        .text(" s | ")
+        .fig(&format!("{row}.time-failures-at-limit"), o.time_fail())
+        .text(" s | ")
+        .fig(&format!("{row}.score"), o.score())
+        .text(" |");
+}
+
+fn apple_test(t: &TestWorldRuns) -> Result<Block, FiguresError> {
+    let (disc, disc_card) = &t.apple_disc;
+    let (cont, cont_card) = &t.apple_cont;
+    let (od, o1, o2) = (outcomes(&t.default()), outcomes(&all(disc)), outcomes(&all(cont)));
+    let mut b = Builder::new("apple-test");
+    b.text("\n| method | success | timeout | mean time, successes | mean time, failures = 100 s | mean score | training wall time |\n|---|---|---|---|---|---|---|\n| Default DWA (θ1) | ");
+    b.from(&[&t.default_path]);
+    outcome_cells(&mut b, "default", &od, true);
+    b.text(" — |\n| APPLE (disc.), 3 levels | ").from(&[&disc.path]);
+    outcome_cells(&mut b, "disc", &o1, true);
+    b.text(" ").from(&[&disc_card.path]).fig("disc.wall-time", minutes(disc_card.f64("wall_s")?));
+    b.text(" min |\n| APPLE (cont.), continuous feedback | ").from(&[&cont.path]);
+    outcome_cells(&mut b, "cont", &o2, true);
+    b.text(" ").from(&[&cont_card.path]).fig("cont.wall-time", minutes(cont_card.f64("wall_s")?));
+    b.text(" min |\n\n")
+        .from(&[&t.default_path, &disc.path, &cont.path])
+        .fig("collisions", Outcomes::collided_sentence(&[&od, &o1, &o2]));
+    Ok(b.build())
+}
+
+fn baselines_test(root: &Path, t: &TestWorldRuns) -> Result<Block, FiguresError> {
+    let contexts = read_json(root, files::APPLI_CONTEXTS)?;
+    let default = t.default();
+    let od = outcomes(&default);
+    let mut b = Builder::new("baselines-test");
+    b.text("\n| method | budget | training wall time | success | mean time, successes | mean time, failures = 100 s | mean score | better / worse than Default |\n|---|---|---|---|---|---|---|---|\n| Default DWA (θ1) | — | — | ");
+    b.from(&[&t.default_path]);
+    outcome_cells(&mut b, "default", &od, false);
+    b.text(" — |\n");
+    let mut all_outcomes = vec![od];
+    let rows: [(&str, &str, &(RunFile, runs::Json)); 4] = [
+        ("appli", "APPLI", &t.appli),
+        ("applr", "APPLR", &t.applr),
+        ("disc", "APPLE (disc.), 3 levels", &t.apple_disc),
+        ("cont", "APPLE (cont.), continuous", &t.apple_cont),
+    ];
+    for (row, label, (file, card)) in rows {
+        let budget = grouped(card.u64("budget")?);
+        b.text(&format!("| {label} | ")).from(&[&card.path]).fig(&format!("{row}.budget"), budget);
+        match row {
+            "appli" => {
+                b.text(" context scans (")
+                    .fig("appli.episodes", grouped(card.u64("progress.episodes")?))
+                    .text(" episodes) | ")
+                    .from(&[&contexts.path])
+                    .fig("appli.collection-time", minutes(contexts.f64("collect_s")?))
+                    .text(" min collection + ")
+                    .fig("appli.fit-time", minutes(contexts.f64("fit_s")?))
+                    .text(" min fit | ");
+            }
+            "applr" => {
+                b.text(" steps (")
+                    .fig("applr.episodes", grouped(card.u64("progress.episodes")?))
+                    .text(" episodes) | ")
+                    .fig("applr.wall-time", minutes(card.f64("wall_s")?))
+                    .text(" min | ");
+            }
+            _ => {
+                b.text(" feedback | ").fig(&format!("{row}.wall-time"), minutes(card.f64("wall_s")?)).text(" min | ");
+            }
+        }
+        let o = outcomes(&all(file));
+        b.from(&[&file.path]);
+        outcome_cells(&mut b, row, &o, false);
+        let c = compared(&all(file), &default, &file.path)?;
+        b.text(" ")
+            .from(&[&file.path, &t.default_path])
+            .fig(&format!("{row}.better"), percent0(c.better))
+            .text(" % / ")
+            .fig(&format!("{row}.worse"), percent0(c.worse))
+            .text(" % |\n");
+        all_outcomes.push(o);
+    }
+    let classes = contexts.strings("classes")?;
+    let per_class = contexts.f64s("final_epoch.holdout_per_class")?;
+    let class_accuracy = |name: &str| -> Result<String, FiguresError> {
+        let i = classes.iter().position(|c| c == name).ok_or_else(|| FiguresError::Field {
+            path: contexts.path.clone(),
+            field: "classes".into(),
+            message: format!("has no `{name}`"),
+        })?;
+        let accuracy = per_class.get(i).ok_or_else(|| FiguresError::Field {
+            path: contexts.path.clone(),
+            field: "final_epoch.holdout_per_class".into(),
+            message: format!("has no entry {i} (for `{name}`)"),
+        })?;
+        Ok(percent0(*accuracy))
+    };
+    let sources: Vec<&str> =
+        std::iter::once(t.default_path.as_str()).chain(rows.iter().map(|(_, _, (f, _))| f.path.as_str())).collect();
+    let outcome_refs: Vec<&Outcomes> = all_outcomes.iter().collect();
+    b.text("\n")
+        .from(&sources)
+        .fig("collisions", Outcomes::collided_sentence(&outcome_refs))
+        .text(" APPLI's classifier reached ")
+        .from(&[&contexts.path])
+        .fig("appli.accuracy", format!("{:.1}", 100.0 * contexts.f64("final_epoch.holdout_accuracy")?))
+        .text(" % accuracy on the scans of the 50 held-out\ntraining worlds (per context: curve ")
+        .fig("appli.accuracy.curve", class_accuracy("curve")?)
+        .text(" %, narrow_corridor ")
+        .fig("appli.accuracy.narrow_corridor", class_accuracy("narrow_corridor")?)
+        .text(" %, open_space ")
+        .fig("appli.accuracy.open_space", class_accuracy("open_space")?)
+        .text(" %,\nnarrow_entrance ")
+        .fig("appli.accuracy.narrow_entrance", class_accuracy("narrow_entrance")?)
+        .text(" %); ")
+        .fig("appli.confident-share", percent0(contexts.f64("final_epoch.holdout_confident_share")?))
+        .text(" % of those scans clear the ")
+        .from(&[&t.appli.1.path])
+        .fig("appli.confidence-gate", t.appli.1.f64("hyper.confidence_threshold")?)
+        .text(" confidence gate and ")
+        .from(&[&contexts.path])
+        .fig(
+            "appli.confident-accuracy",
+            format!("{:.1}", 100.0 * contexts.f64("final_epoch.holdout_confident_accuracy")?),
+        )
+        .text(" % of those are\nright");
+    Ok(b.build())
+}
+
+fn baselines_cross(t: &TestWorldRuns) -> Result<Block, FiguresError> {
+    let (cont, applr) = (&t.apple_cont.0, &t.applr.0);
+    let (disc, appli) = (&t.apple_disc.0, &t.appli.0);
+    let cont_vs_applr = compared(&all(cont), &all(applr), &cont.path)?;
+    let disc_vs_appli = compared(&all(disc), &all(appli), &disc.path)?;
+    let mut b = Builder::new("baselines-cross");
+    b.text("World by\nworld, APPLE (cont.) is significantly better than APPLR on ")
+        .from(&[&cont.path, &applr.path])
+        .fig("cont-vs-applr.better", percent0(cont_vs_applr.better))
+        .text(" % of the test worlds and worse on\n")
+        .fig("cont-vs-applr.worse", percent0(cont_vs_applr.worse))
+        .text(" % (the paper: better on 29 %); APPLE (disc., 3 levels) beats APPLI on ")
+        .from(&[&disc.path, &appli.path])
+        .fig("disc-vs-appli.better", percent0(disc_vs_appli.better))
+        .text(" % and loses on ")
+        .fig("disc-vs-appli.worse", percent0(disc_vs_appli.worse))
+        .text(" %.");
+    Ok(b.build())
+}
+
+/// The quick study's test of "most losses come from path switching", re-run from its runs.
+fn quick_switching(root: &Path) -> Result<Block, FiguresError> {
+    let summary = read_json(root, files::QUICK_SUMMARY)?;
+    let levels = summary.strings("plan.levels")?;
+    let alpha = summary.f64("plan.alpha")?;
+    let limit = summary.f64("plan.time_limit_s")?;
+    let per_world = summary.u64("plan.runs")?;
+    let test_worlds = summary.str("plan.test_worlds")?;
+    let wanted: BTreeSet<&str> = test_worlds.split(',').map(str::trim).collect();
+    let file = read_runs(root, files::QUICK_RUNS)?;
+    let kept: Vec<&Run> = file.runs.iter().filter(|r| wanted.contains(r.world.as_str()) && r.run < per_world).collect();
+    let default_worlds: BTreeSet<&str> =
+        kept.iter().filter(|r| r.method == claims::DEFAULT).map(|r| r.world.as_str()).collect();
+    if default_worlds != wanted {
+        return Err(FiguresError::Field {
+            path: summary.path.clone(),
+            field: "plan.test_worlds".into(),
+            message: format!("names worlds that {} has no Default DWA runs in", file.path),
+        });
+    }
+    let by_method = |m: &str| -> Vec<&Run> { kept.iter().copied().filter(|r| r.method == m).collect() };
+    let mut comparisons: BTreeMap<(String, String), Comparison> = BTreeMap::new();
+    for (a, b) in claims::pairs(&levels) {
+        let c = compare(&times(&by_method(&a)), &times(&by_method(&b)), limit, alpha)
+            .map_err(|e| FiguresError::Data { path: file.path.clone(), message: format!("{a} against {b}: {e}") })?;
+        comparisons.insert((a, b), c);
+    }
+    let get =
+        |a: &str, b: &str| comparisons.get(&(a.to_string(), b.to_string())).cloned().filter(|c| !c.worlds.is_empty());
+    // Mean switches per run of a method, in one world or all (None if a run lacks its count).
+    let mean_switches = |m: &str, world: Option<&str>| -> Option<f64> {
+        let counts: Option<Vec<u64>> = kept
+            .iter()
+            .filter(|r| r.method == m && world.is_none_or(|w| r.world == w))
+            .map(|r| r.plan_switches)
+            .collect();
+        counts.filter(|c| !c.is_empty()).map(|c| c.iter().sum::<u64>() as f64 / c.len() as f64)
+    };
+    let switches = |m: &str, w: &str| mean_switches(m, Some(w));
+    let checks = claims::check(&levels, &get, &switches);
+    let claim = checks.iter().find(|c| c.id == "losses-from-path-switching").expect("claims::check checks every claim");
+    let verdict = match claim.verdict {
+        ClaimVerdict::Reproduced => "holds",
+        ClaimVerdict::NotReproduced => "does not hold",
+        ClaimVerdict::NotTested => "cannot be tested",
+    };
+    // As the claim counts them: every (APPLE variant, test world) pair, split by whether the
+    // variant is significantly worse than Default there.
+    let (mut in_losses, mut elsewhere) = (Vec::new(), Vec::new());
+    for l in &levels {
+        for m in [claims::disc(l), claims::cont(l)] {
+            let Some(c) = get(&m, claims::DEFAULT) else { continue };
+            for w in &c.worlds {
+                let own = switches(&m, &w.world).ok_or_else(|| FiguresError::Data {
+                    path: file.path.clone(),
+                    message: format!("runs of {m} in {} lack `plan_switches`", w.world),
+                })?;
+                if w.verdict == Verdict::Worse { in_losses.push(own) } else { elsewhere.push(own) }
+            }
+        }
+    }
+    let mean = |v: &[f64]| if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
+    let default_switches = mean_switches(claims::DEFAULT, None).ok_or_else(|| FiguresError::Data {
+        path: file.path.clone(),
+        message: "Default DWA's runs lack `plan_switches`".into(),
+    })?;
+    let mut b = Builder::new("quick-switching");
+    b.from(&[&file.path, &summary.path])
+        .fig("verdict", verdict)
+        .text("\n(APPLE's runs switch ")
+        .fig("switches-in-losses", format!("{:.1}", mean(&in_losses)))
+        .text(" times per run in their losses, ")
+        .fig("switches-elsewhere", format!("{:.1}", mean(&elsewhere)))
+        .text(" elsewhere, Default ")
+        .fig("default-switches", format!("{default_switches:.1}"))
+        .text(")");
+    Ok(b.build())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_are_written_as_the_readme_writes_them() {
+        assert_eq!(grouped(15_000), "15 000");
+        assert_eq!(grouped(1_373), "1 373");
+        assert_eq!(grouped(999), "999");
+        assert_eq!(grouped(2_500_000), "2 500 000");
+        assert_eq!(minutes(1820.4), "30.3");
+        assert_eq!(percent0(0.36), "36");
+        assert_eq!(capitalised(&number_word(3)), "Three");
+    }
+
+    fn run(world: &str, success: bool, collided: bool) -> Run {
+        Run {
+            world: world.into(),
+            method: "theta4".into(),
+            run: 0,
+            seed: 1,
+            success,
+            collided,
+            timeout: !success && !collided,
+            time_s: if success { 20.0 } else { 100.0 },
+            nav_metric: if success { 0.3 } else { 0.0 },
+            recoveries: 0,
+            plan_switches: None,
+        }
+    }
+
+    #[test]
+    fn collisions_are_counted_in_words_with_their_worlds() {
+        let note = |runs: &[Run]| outcomes(&runs.iter().collect::<Vec<_>>()).collision_note();
+        assert_eq!(note(&[run("barn:1", true, false)]), "");
+        assert_eq!(note(&[run("barn:1", false, true), run("barn:2", true, false)]), " (one run)");
+        assert_eq!(
+            note(&[run("barn:197", false, true), run("barn:197", false, true)]),
+            " (two runs, both in barn:197)"
+        );
+        assert_eq!(
+            note(&[run("barn:1", false, true), run("barn:2", false, true), run("barn:2", false, true)]),
+            " (three runs, in barn:1, barn:2)"
+        );
+    }
+
+    #[test]
+    fn outcomes_count_failures_at_the_limit_and_worlds_never_solved() {
+        let runs = [run("barn:1", true, false), run("barn:1", false, false), run("barn:2", false, true)];
+        let o = outcomes(&runs.iter().collect::<Vec<_>>());
+        assert_eq!((o.success(), o.timeout(), o.collision(2)), ("33.3".into(), "33.3".into(), "33.33".into()));
+        assert_eq!((o.time(), o.time_fail(), o.never_solved), ("20.00".into(), "73.33".into(), 1));
+    }
+
+    fn committed() -> (std::path::PathBuf, String) {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+        (root.join("docs/results"), readme)
+    }
+
+    #[test]
+    fn the_committed_readme_is_what_the_committed_results_give_word_for_word() {
+        let (results, readme) = committed();
+        let blocks = derive(&results).unwrap();
+        for block in &blocks {
+            // The check finds where a figure ends by the words after it: two figures may not touch.
+            for pair in block.pieces.windows(2) {
+                assert!(!matches!(pair, [Piece::Figure(_), Piece::Figure(_)]), "{}: adjacent figures", block.name);
+            }
+        }
+        // Rewriting changes nothing: not even the line breaks differ.
+        let (rewritten, changed) = rewrite("README.md", &readme, &blocks).unwrap();
+        assert_eq!(changed, Vec::<String>::new());
+        assert!(rewritten == readme);
+    }
+}

@@ -5,6 +5,7 @@ mod bench;
 mod commands;
 mod compare;
 mod curve;
+mod episodes;
 mod figures;
 mod files;
 mod reproduce;

@@ -10,7 +10,7 @@
 //! line cut short by an interruption is removed on the next start.
 
 use crate::files::{with_atomic, write_atomic};
-use crate::run::{Chooser, RunLine, Summary, run_one, run_seed};
+use crate::episodes::{Chooser, RunLine, Summary, run_one, run_seed};
 use crate::train::TrainArgs;
 use anyhow::{Context, Result, bail};
 use appl_learn::checkpoint;
@@ -418,7 +418,7 @@ fn mean_switches(runs: &Runs, method: &str, keep: impl Fn(&str) -> bool, per_wor
 }
 
 fn summary_of(method: &str, runs: &Runs, worlds: &BTreeSet<String>, per_world: u64) -> Summary {
-    crate::run::summarize_records(
+    crate::episodes::summarize_records(
         method,
         runs.iter()
             .filter(|((m, w, r), _)| m == method && worlds.contains(w) && *r < per_world)

@@ -10,6 +10,7 @@ pub mod local_goal;
 pub mod mapgrid;
 pub mod move_base;
 pub mod navfn;
+pub mod navfn_window;
 pub mod navigator;
 pub mod params;
 pub mod plan_switch;

@@ -48,6 +48,34 @@ pub struct NavConfig {
     /// Switch off the exact speed-ups (navfn plan reuse and incremental cost translation, lazy
     /// distance fields) to run the straightforward computation; results are identical (tested).
     pub reference_mode: bool,
+    /// `faithful` (default): the stack exact to the spec. `fast`: departures that keep how the
+    /// robot drives, accepted by `appl fidelity`'s statistical comparison (see [`Tier`]).
+    pub tier: Tier,
+}
+
+/// Which navigation tier runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Tier {
+    /// Exact to the spec and its equivalence tests: deployment and every evaluation.
+    #[default]
+    Faithful,
+    /// For training: navfn plans on the window of the global costmap that holds what the robot
+    /// has seen, the robot and the goal, plus [`FAST_TIER_NAVFN_MARGIN`]
+    /// ([`crate::navfn_window`]).
+    Fast,
+}
+
+/// The fast tier's margin around what navfn must cover, m.
+pub const FAST_TIER_NAVFN_MARGIN: f64 = 1.0;
+
+impl Tier {
+    pub fn name(self) -> &'static str {
+        match self {
+            Tier::Faithful => "faithful",
+            Tier::Fast => "fast",
+        }
+    }
 }
 
 /// rotate_recovery parameters.
@@ -96,6 +124,7 @@ impl Default for NavConfig {
             planner_latency_ticks: 0,
             rotate_recovery: RotateRecoveryConfig::default(),
             reference_mode: false,
+            tier: Tier::Faithful,
         }
     }
 }
@@ -159,6 +188,8 @@ pub struct MoveBase {
     pub local: LayeredCostmap,
     pub global: LayeredCostmap,
     navfn: NavFn,
+    /// The fast tier's global planner (`None`: the faithful navfn).
+    windowed: Option<crate::navfn_window::WindowedNavFn>,
     pub local_planner: LocalPlanner,
     goal: PlanPose,
     tick: u64,
@@ -200,6 +231,10 @@ impl MoveBase {
         let global = LayeredCostmap::new(cfg.global_costmap.clone(), padded.clone(), r_in);
         let mut local_planner = LocalPlanner::new(cfg.planner.clone(), padded, cfg.local_costmap.resolution);
         let mut navfn = NavFn::new();
+        let windowed = (cfg.tier == Tier::Fast).then(|| {
+            let margin = (FAST_TIER_NAVFN_MARGIN / cfg.global_costmap.resolution).ceil() as usize;
+            crate::navfn_window::WindowedNavFn::new(margin)
+        });
         if cfg.reference_mode {
             navfn.reference = true;
             local_planner.tp.grid_evaluation = crate::mapgrid::Evaluation::Eager;
@@ -218,6 +253,7 @@ impl MoveBase {
             local,
             global,
             navfn,
+            windowed,
             local_planner,
             goal: [0.0; 3],
             tick: 0,
@@ -270,7 +306,7 @@ impl MoveBase {
     }
     /// navfn's work counters (plans reused, propagations, cell updates).
     pub fn navfn_stats(&self) -> crate::navfn::NavFnStats {
-        self.navfn.stats
+        self.windowed.as_ref().map_or(self.navfn.stats, |w| w.stats())
     }
 
     /// The newest navfn plan (odom frame).
@@ -375,7 +411,11 @@ impl MoveBase {
 
     fn plan_once(&mut self, pose: [f64; 3]) {
         let changed = self.global.take_dirty();
-        let result = self.navfn.make_plan(self.global.master_mut(), changed, [pose[0], pose[1]], self.goal);
+        let robot = [pose[0], pose[1]];
+        let result = match &mut self.windowed {
+            Some(w) => w.make_plan(self.global.master_mut(), changed, robot, self.goal),
+            None => self.navfn.make_plan(self.global.master_mut(), changed, robot, self.goal),
+        };
         match result {
             Ok(plan) if !plan.is_empty() => {
                 self.plans_made += 1;

@@ -5,5 +5,6 @@
 
 pub mod claims;
 pub mod compare;
+pub mod fidelity;
 pub mod figures;
 pub mod stats;

@@ -36,6 +36,27 @@ pub struct StackArgs {
     /// `[planner]` `meter_scoring_applied = true`); unknown keys are errors.
     #[arg(long)]
     pub nav_config: Option<PathBuf>,
+    /// Navigation tier: `faithful` (exact to ROS, the default) or `fast` (departures that keep
+    /// how the robot drives, for training; see `appl fidelity`). Overrides `tier` in
+    /// `--nav-config`.
+    #[arg(long, value_enum)]
+    pub tier: Option<TierArg>,
+}
+
+/// `--tier`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum TierArg {
+    Faithful,
+    Fast,
+}
+
+impl From<TierArg> for appl_nav::move_base::Tier {
+    fn from(t: TierArg) -> Self {
+        match t {
+            TierArg::Faithful => appl_nav::move_base::Tier::Faithful,
+            TierArg::Fast => appl_nav::move_base::Tier::Fast,
+        }
+    }
 }
 
 impl StackArgs {
@@ -43,12 +64,16 @@ impl StackArgs {
         sim_config(self.noise)
     }
 
-    /// `--nav-config` read and checked, or the BARN Jackal defaults.
+    /// `--nav-config` read and checked, or the BARN Jackal defaults; `--tier` applied.
     pub fn nav(&self) -> Result<appl_nav::move_base::NavConfig> {
-        match &self.nav_config {
-            Some(path) => load_nav_config(path),
-            None => Ok(appl_nav::move_base::NavConfig::default()),
+        let mut cfg = match &self.nav_config {
+            Some(path) => load_nav_config(path)?,
+            None => appl_nav::move_base::NavConfig::default(),
+        };
+        if let Some(tier) = self.tier {
+            cfg.tier = tier.into();
         }
+        Ok(cfg)
     }
 }
 
@@ -119,6 +144,7 @@ pub fn main_job() -> Result<()> {
         worlds: None,
         runs: None,
         seed: 0,
+        train_tier: TierArg::Faithful,
     })
 }
 

@@ -6,6 +6,7 @@ mod commands;
 mod compare;
 mod curve;
 mod episodes;
+mod fidelity;
 mod figures;
 mod files;
 mod reproduce;
@@ -62,6 +63,9 @@ enum Command {
     /// Re-derive the README's published figures from the committed result files (`docs/results`),
     /// print each with its source; `--check README.md` fails naming every figure it gets wrong.
     Figures(figures::FiguresArgs),
+    /// Compare the fast navigation tier with the faithful one: the same jobs and seeds in both,
+    /// a table per parameter set of success, collision, time and plan switches with paired tests.
+    Fidelity(fidelity::FidelityArgs),
 }
 
 fn main() {
@@ -96,6 +100,7 @@ fn main() {
         Some(Command::Bench(args)) => bench::run(&args),
         Some(Command::Compare(args)) => compare::run(&args),
         Some(Command::Figures(args)) => figures::run(&args),
+        Some(Command::Fidelity(args)) => fidelity::run(&args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -9,8 +9,8 @@
 //! but runs.jsonl is written atomically; runs.jsonl is appended one whole line per run, and a
 //! line cut short by an interruption is removed on the next start.
 
-use crate::files::{with_atomic, write_atomic};
 use crate::episodes::{Chooser, RunLine, Summary, run_one, run_seed};
+use crate::files::{with_atomic, write_atomic};
 use crate::train::TrainArgs;
 use anyhow::{Context, Result, bail};
 use appl_learn::checkpoint;
@@ -69,6 +69,10 @@ pub struct ReproduceArgs {
     pub runs: Option<u64>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Navigation tier the models train in (`appl fidelity` says whether `fast` drives like
+    /// `faithful`); every test run is faithful.
+    #[arg(long, value_enum, default_value = "faithful")]
+    pub train_tier: crate::commands::TierArg,
 }
 
 /// Everything the study depends on (saved in summary.json).
@@ -86,6 +90,7 @@ pub struct Plan {
     pub threads: usize,
     pub time_limit_s: f64,
     pub alpha: f64,
+    pub train_tier: &'static str,
 }
 
 impl Plan {
@@ -121,6 +126,7 @@ impl Plan {
             threads,
             time_limit_s: 100.0,
             alpha: 0.05,
+            train_tier: appl_nav::move_base::Tier::from(args.train_tier).name(),
         };
         for (name, v) in [
             ("--apple-budget", plan.apple_budget),
@@ -162,6 +168,7 @@ pub struct Trained {
 
 pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let plan = Plan::new(args)?;
+    let train_tier = args.train_tier;
     let profile = match plan.profile {
         Profile::Quick => "quick",
         Profile::Paper => "paper",
@@ -215,7 +222,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             threads: Some(plan.threads),
             resume: done.is_some(),
             checkpoint_every: None,
-            stack: Default::default(),
+            stack: crate::commands::StackArgs { tier: Some(train_tier), ..Default::default() },
             quiet: false,
             from_samples: None,
             from_session: None,

@@ -1,4 +1,5 @@
-//! Where a discrete APPLE update's time goes (forward, backward, Adam), one thread.
+//! Where a discrete APPLE update's time goes on candle's autodiff path (forward, backward,
+//! Adam), one thread; `update_speed` times the hand-written update against it.
 //! `RAYON_NUM_THREADS=1 cargo run --release -p appl-learn --example nn_speed`
 use appl_learn::dataset::Batch;
 use appl_learn::discrete::DiscreteApple;
@@ -23,12 +24,12 @@ fn main() {
         level: (0..b).map(|_| rng.random_range(0..3)).collect(),
     };
     for _ in 0..20 {
-        f.update(&batch).unwrap();
+        f.update_autodiff(&batch).unwrap();
     }
     let n = 500;
     let t = Instant::now();
     for _ in 0..n {
-        f.update(&batch).unwrap();
+        f.update_autodiff(&batch).unwrap();
     }
     let full = t.elapsed().as_secs_f64() / n as f64;
     let t = Instant::now();

@@ -135,6 +135,19 @@ impl Dataset {
     }
 }
 
+/// A batch of uniform random observations, sets, θ and feedback (tests of the update paths).
+#[cfg(test)]
+pub(crate) fn random_batch(size: usize, sets: usize, levels: usize, rng: &mut impl Rng) -> Batch {
+    Batch {
+        size,
+        x: (0..size * OBS_DIM).map(|_| rng.random_range(-0.5..0.5)).collect(),
+        set: (0..size).map(|_| rng.random_range(0..sets as u32)).collect(),
+        theta: (0..size * DIM).map(|_| rng.random_range(-1.0..1.0)).collect(),
+        value: (0..size).map(|_| rng.random_range(0.0..2.0)).collect(),
+        level: (0..size).map(|_| rng.random_range(0..levels as u32)).collect(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

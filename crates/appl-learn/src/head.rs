@@ -12,18 +12,21 @@ pub struct Head {
     pub scale: FeedbackScale,
     /// The value each level stands for (L entries; empty for continuous feedback).
     centres: Option<Tensor>,
+    /// The same values on the host, for the hand-written passes.
+    centre_values: Vec<f32>,
 }
 
 impl Head {
     pub fn new(levels: Levels, scale: FeedbackScale) -> Result<Head> {
+        let centre_values: Vec<f32> = match levels.count() {
+            Some(l) => (0..l).map(|i| scale.level_value(i, l)).collect(),
+            None => Vec::new(),
+        };
         let centres = match levels.count() {
-            Some(l) => {
-                let c: Vec<f32> = (0..l).map(|i| scale.level_value(i, l)).collect();
-                Some(Tensor::from_vec(c, l, &Device::Cpu)?)
-            }
+            Some(l) => Some(Tensor::from_vec(centre_values.clone(), l, &Device::Cpu)?),
             None => None,
         };
-        Ok(Head { levels, scale, centres })
+        Ok(Head { levels, scale, centres, centre_values })
     }
 
     /// Network outputs per prediction: L logits, or 1 value.
@@ -54,6 +57,73 @@ impl Head {
             None => {
                 let target = Tensor::from_slice(&batch.value, (batch.size, 1), &Device::Cpu)?;
                 candle_nn::loss::mse(chosen, &target)
+            }
+        }
+    }
+
+    /// [`Self::loss`] and its gradient on plain buffers: `chosen` is `rows × width` (row-major),
+    /// `d_chosen` gets ∂loss/∂chosen. Cross-entropy through a max-shifted log-softmax, MSE
+    /// against the feedback value, both averaged over the rows (as candle's losses).
+    pub(crate) fn loss_and_grad(&self, chosen: &[f32], batch: &Batch, d_chosen: &mut [f32]) -> f32 {
+        let rows = batch.size;
+        let inv_rows = 1.0 / rows as f32;
+        match self.levels.count() {
+            Some(width) => {
+                let mut log_likelihood = 0.0f32;
+                for ((logits, grad), &target) in
+                    chosen.chunks_exact(width).zip(d_chosen.chunks_exact_mut(width)).zip(&batch.level)
+                {
+                    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                    let sum_exp: f32 = logits.iter().map(|&z| (z - max).exp()).sum();
+                    log_likelihood += (logits[target as usize] - max) - sum_exp.ln();
+                    for (l, (g, &z)) in grad.iter_mut().zip(logits).enumerate() {
+                        let p = (z - max).exp() / sum_exp;
+                        *g = (p - if l == target as usize { 1.0 } else { 0.0 }) * inv_rows;
+                    }
+                }
+                log_likelihood * -inv_rows
+            }
+            None => {
+                let mut sum_sq = 0.0f32;
+                for ((g, &c), &v) in d_chosen.iter_mut().zip(chosen).zip(&batch.value) {
+                    let e = c - v;
+                    sum_sq += e * e;
+                    *g = 2.0 * e * inv_rows;
+                }
+                sum_sq * inv_rows
+            }
+        }
+    }
+
+    /// [`Self::expected`] of one prediction per row (`out` is `rows × width`) on plain buffers,
+    /// with its Jacobian: `values[r]` = E[F], `d_out[r·width + ℓ]` = ∂E[F]_r/∂out_{r,ℓ}
+    /// (p_ℓ (c_ℓ − E[F]) for levels, 1 for a scalar).
+    pub(crate) fn expected_and_jacobian(&self, out: &[f32], values: &mut Vec<f32>, d_out: &mut Vec<f32>) {
+        let width = self.width();
+        values.clear();
+        d_out.clear();
+        match self.levels.count() {
+            Some(_) => {
+                let centres = &self.centre_values;
+                for logits in out.chunks_exact(width) {
+                    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                    let first = d_out.len();
+                    d_out.extend(logits.iter().map(|&z| (z - max).exp()));
+                    let sum: f32 = d_out[first..].iter().sum();
+                    let mut value = 0.0;
+                    for (p, c) in d_out[first..].iter_mut().zip(centres) {
+                        *p /= sum;
+                        value += *p * c;
+                    }
+                    for (p, c) in d_out[first..].iter_mut().zip(centres) {
+                        *p *= c - value;
+                    }
+                    values.push(value);
+                }
+            }
+            None => {
+                values.extend_from_slice(out);
+                d_out.resize(out.len(), 1.0);
             }
         }
     }

@@ -121,6 +121,18 @@ impl Mlp {
         Mlp { layers, input_grad: self.input_grad }
     }
 
+    /// The parameter tensors in `Vars` order: weight then bias, layer by layer.
+    pub(crate) fn parameters(&self) -> impl Iterator<Item = &Tensor> {
+        self.layers.iter().flat_map(|(w, b)| [w, b])
+    }
+
+    /// [input, hidden…, output].
+    pub fn sizes(&self) -> Vec<usize> {
+        let mut sizes = vec![self.layers[0].0.dim(1).expect("2-D weight")];
+        sizes.extend(self.layers.iter().map(|(w, _)| w.dim(0).expect("2-D weight")));
+        sizes
+    }
+
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mut h = x.clone();
         for (i, (w, b)) in self.layers.iter().enumerate() {

@@ -9,10 +9,13 @@
 //! Actions live in [−1, 1]^d (tanh output); the caller maps them to its box. Everything here is
 //! plain computation on flat buffers; nothing knows about robots.
 
+use crate::continuous::concat_columns;
+use crate::dense::{self, InputGrad, Params, Tape};
 use crate::discrete::adam;
 use crate::nets::{Mlp, Vars, matrix};
 use crate::optim::Adam;
-use candle_core::{Result, Tensor};
+use crate::simd::multiversion;
+use candle_core::{CpuStorage, InplaceOp1, Layout, Result, Tensor};
 use candle_nn::Optimizer;
 use rand::Rng;
 use rand_distr::StandardNormal;
@@ -282,6 +285,24 @@ pub struct Td3 {
     critic_opt: Adam,
     /// Critic steps taken.
     pub steps: u64,
+    scratch: Scratch,
+}
+
+/// The hand-written update's buffers, reused from update to update.
+#[derive(Default)]
+struct Scratch {
+    tapes: [Tape; 3],
+    q1_grads: Vec<Vec<f32>>,
+    q2_grads: Vec<Vec<f32>>,
+    actor_grads: Vec<Vec<f32>>,
+    /// Critic input rows [s | a].
+    input: Vec<f32>,
+    action: Vec<f32>,
+    target: Vec<f32>,
+    d_q1: Vec<f32>,
+    d_q2: Vec<f32>,
+    d_action: Vec<f32>,
+    unused: Vec<f32>,
 }
 
 /// What one update measured.
@@ -337,6 +358,12 @@ impl Td3 {
         let target_actor = actor.rebind("target_actor", &vars);
         let target_q1 = q1.rebind("target_q1", &vars);
         let target_q2 = q2.rebind("target_q2", &vars);
+        let scratch = Scratch {
+            q1_grads: dense::zero_grads(&q1),
+            q2_grads: dense::zero_grads(&q2),
+            actor_grads: dense::zero_grads(&actor),
+            ..Default::default()
+        };
         Ok(Td3 {
             config,
             obs_dim,
@@ -351,11 +378,135 @@ impl Td3 {
             actor_opt,
             critic_opt,
             steps: 0,
+            scratch,
         })
     }
 
-    /// One critic step, and every `policy_delay` steps an actor step and the target updates.
+    /// One critic step, and every `policy_delay` steps an actor step and the target updates,
+    /// with the hand-written passes of `dense` (the same steps as [`Self::update_autodiff`] to
+    /// rounding, and the same random numbers, tested).
     pub fn update(&mut self, b: &Td3Batch, rng: &mut impl Rng) -> Result<Td3Stats> {
+        let c = &self.config;
+        let (n, obs, act) = (b.size, self.obs_dim, self.act_dim);
+        let inv_n = 1.0 / n as f32;
+        let s = &mut self.scratch;
+        let [t0, t1, t2] = &mut s.tapes;
+
+        // y = R + γᵏ (1 − done) min(Q′₁, Q′₂)(s′, clip(π′(s′) + clipped noise)).
+        {
+            let params = Params::of(&self.target_actor);
+            t0.forward(&params.layers()?, &b.next_obs, n);
+        }
+        s.action.clear();
+        for &mu in t0.output() {
+            let e: f64 = rng.sample(StandardNormal);
+            let noise = (e * c.policy_noise).clamp(-c.noise_clip, c.noise_clip) as f32;
+            s.action.push((mu.tanh() + noise).clamp(-1.0, 1.0));
+        }
+        concat_columns(&b.next_obs, obs, &s.action, act, &mut s.input);
+        for (net, tape) in [(&self.target_q1, &mut *t1), (&self.target_q2, &mut *t2)] {
+            let params = Params::of(net);
+            tape.forward(&params.layers()?, &s.input, n);
+        }
+        s.target.clear();
+        for (((&q1, &q2), &r), &d) in t1.output().iter().zip(t2.output()).zip(&b.ret).zip(&b.discount) {
+            s.target.push(r + d * q1.min(q2));
+        }
+
+        // Critics: Σ_i mean (Q_i(s, a) − y)².
+        concat_columns(&b.obs, obs, &b.action, act, &mut s.input);
+        let (mut critic_loss, mut q_sum) = (0.0f32, 0.0f32);
+        for (net, tape, d_q, grads, first) in [
+            (&self.q1, &mut *t1, &mut s.d_q1, &mut s.q1_grads, true),
+            (&self.q2, &mut *t2, &mut s.d_q2, &mut s.q2_grads, false),
+        ] {
+            let params = Params::of(net);
+            let layers = params.layers()?;
+            tape.forward(&layers, &s.input, n);
+            d_q.clear();
+            let mut sum_sq = 0.0f32;
+            for (&q, &y) in tape.output().iter().zip(&s.target) {
+                let e = q - y;
+                sum_sq += e * e;
+                d_q.push(2.0 * e * inv_n);
+                if first {
+                    q_sum += q;
+                }
+            }
+            critic_loss += sum_sq * inv_n;
+            tape.backward(&layers, &s.input, d_q, Some(grads.as_mut_slice()), &InputGrad::None, &mut s.unused);
+        }
+        let critic_grads: Vec<&[f32]> = s.q1_grads.iter().chain(&s.q2_grads).map(Vec::as_slice).collect();
+        self.critic_opt.step_slices(&critic_grads)?;
+        self.steps += 1;
+        let mut stats = Td3Stats { critic_loss, actor_loss: f32::NAN, q_mean: q_sum * inv_n };
+
+        if self.steps.is_multiple_of(c.policy_delay) {
+            // Actor: max Q₁(s, π(s)) through the updated Q₁; only the action columns of ∂Q₁/∂input.
+            let actor_params = Params::of(&self.actor);
+            let actor_layers = actor_params.layers()?;
+            t0.forward(&actor_layers, &b.obs, n);
+            s.action.clear();
+            s.action.extend(t0.output().iter().map(|v| v.tanh()));
+            concat_columns(&b.obs, obs, &s.action, act, &mut s.input);
+            {
+                let params = Params::of(&self.q1);
+                let layers = params.layers()?;
+                t1.forward(&layers, &s.input, n);
+                stats.actor_loss = -(t1.output().iter().sum::<f32>() * inv_n);
+                s.d_q1.clear();
+                s.d_q1.resize(n, -inv_n);
+                let columns = InputGrad::Columns(obs..obs + act);
+                t1.backward(&layers, &s.input, &s.d_q1, None, &columns, &mut s.d_action);
+            }
+            for (d, &a) in s.d_action.iter_mut().zip(&s.action) {
+                *d *= 1.0 - a * a;
+            }
+            let grads = Some(s.actor_grads.as_mut_slice());
+            t0.backward(&actor_layers, &b.obs, &s.d_action, grads, &InputGrad::None, &mut s.unused);
+            drop(actor_layers);
+            drop(actor_params);
+            self.actor_opt.step_slices(&s.actor_grads.iter().map(Vec::as_slice).collect::<Vec<_>>())?;
+            self.soft_update_in_place()?;
+        }
+        Ok(stats)
+    }
+
+    /// Floating-point operations of one [`Self::update`] on a batch of `rows`, averaged over
+    /// the `policy_delay` steps of a cycle (the matrix products, a multiply and an add per term):
+    /// the target actor and both target critics forward; both critics forward and backward
+    /// without ∂L/∂input; then, once a cycle, the actor forward and backward and Q₁ forward
+    /// with a backward pass to the action columns only.
+    pub fn flops_per_update(&self, rows: usize) -> f64 {
+        let (actor, critic) = (self.actor.sizes(), self.q1.sizes());
+        let critic_step = dense::forward_flops(&actor, rows)
+            + 4.0 * dense::forward_flops(&critic, rows)
+            + 2.0 * dense::backward_flops(&critic, rows, true, 0);
+        let actor_step = dense::forward_flops(&actor, rows)
+            + dense::backward_flops(&actor, rows, true, 0)
+            + dense::forward_flops(&critic, rows)
+            + dense::backward_flops(&critic, rows, false, self.act_dim);
+        critic_step + actor_step / self.config.policy_delay as f64
+    }
+
+    /// θ′ ← τ θ + (1 − τ) θ′ for every target, written into the targets' storage.
+    fn soft_update_in_place(&self) -> Result<()> {
+        let tau = self.config.tau;
+        for (name, target) in self.vars.named.iter().filter(|(n, _)| n.starts_with("target_")) {
+            let source = &self.vars.named.iter().find(|(n, _)| *n == name["target_".len()..]).expect("paired").1;
+            let (storage, layout) = source.storage_and_layout();
+            let (candle_core::Storage::Cpu(CpuStorage::F32(data)), Some((start, end))) =
+                (&*storage, layout.contiguous_offsets())
+            else {
+                candle_core::bail!("td3: parameters must be contiguous f32 on the CPU")
+            };
+            target.as_tensor().inplace_op1(&SoftUpdate { source: &data[start..end], tau })?;
+        }
+        Ok(())
+    }
+
+    /// The reference step, through candle's autodiff.
+    pub fn update_autodiff(&mut self, b: &Td3Batch, rng: &mut impl Rng) -> Result<Td3Stats> {
         let c = &self.config;
         let n = b.size;
         let s = matrix(b.obs.clone(), n, self.obs_dim)?;
@@ -411,6 +562,39 @@ impl Td3 {
     }
 }
 
+/// θ′ ← τ θ + (1 − τ) θ′ in place, in the f32 steps of candle's `(θ * τ) + (θ′ * (1 − τ))`
+/// (each product is an affine map `x · m + 0`), so it equals [`Td3::soft_update`] bit for bit.
+struct SoftUpdate<'a> {
+    source: &'a [f32],
+    tau: f64,
+}
+
+impl InplaceOp1 for SoftUpdate<'_> {
+    fn name(&self) -> &'static str {
+        "soft-update"
+    }
+
+    fn cpu_fwd(&self, storage: &mut CpuStorage, layout: &Layout) -> Result<()> {
+        let (CpuStorage::F32(data), Some((start, end))) = (storage, layout.contiguous_offsets()) else {
+            candle_core::bail!("soft-update: targets must be contiguous f32")
+        };
+        let target = &mut data[start..end];
+        if target.len() != self.source.len() {
+            candle_core::bail!("soft-update: {} source values for {} target values", self.source.len(), target.len())
+        }
+        polyak(target, self.source, self.tau as f32, (1.0 - self.tau) as f32);
+        Ok(())
+    }
+}
+
+multiversion! {
+    fn polyak(target: &mut [f32], source: &[f32], tau: f32, keep: f32) {
+        for (t, &s) in target.iter_mut().zip(source) {
+            *t = (s * tau + 0.0) + (*t * keep + 0.0);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -444,5 +628,74 @@ mod tests {
         assert!(r.is_empty());
         let t = Transition { obs: vec![0.0; 2], ..t };
         assert!(r.push(&t).is_ok());
+    }
+
+    #[test]
+    fn the_hand_written_update_follows_the_autodiff_reference() {
+        use crate::discrete::tests::weight_gap;
+        use rand::SeedableRng;
+        let config = Td3Config {
+            hidden: vec![32, 24],
+            actor_lr: 1e-3,
+            critic_lr: 1e-3,
+            tau: 0.05,
+            batch_size: 16,
+            ..Td3Config::default()
+        };
+        let init = |seed| rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+        let (obs, act) = (20, 3);
+        let mut fast = Td3::new(config.clone(), obs, act, &mut init(1)).unwrap();
+        let mut reference = Td3::new(config, obs, act, &mut init(1)).unwrap();
+        let mut replay = Replay::new(obs, act, 200);
+        let mut data = init(2);
+        for _ in 0..200 {
+            let t = Transition {
+                obs: (0..obs).map(|_| data.random_range(-0.5..0.5)).collect(),
+                action: (0..act).map(|_| data.random_range(-1.0..1.0)).collect(),
+                ret: data.random_range(-1.0..1.0),
+                next_obs: (0..obs).map(|_| data.random_range(-0.5..0.5)).collect(),
+                discount: if data.random_bool(0.1) { 0.0 } else { 0.95f32.powi(4) },
+            };
+            replay.push(&t).unwrap();
+        }
+        let (mut rng_fast, mut rng_reference) = (init(3), init(3));
+        for step in 0..40 {
+            let batch = replay.batch(16, &mut data);
+            let a = fast.update(&batch, &mut rng_fast).unwrap();
+            let b = reference.update_autodiff(&batch, &mut rng_reference).unwrap();
+            let close = |x: f32, y: f32| (x - y).abs() <= 1e-4 * y.abs().max(1.0) || (x.is_nan() && y.is_nan());
+            assert!(
+                close(a.critic_loss, b.critic_loss) && close(a.actor_loss, b.actor_loss) && close(a.q_mean, b.q_mean),
+                "step {step}: {a:?} vs {b:?}"
+            );
+        }
+        assert_eq!(rng_fast.random::<u64>(), rng_reference.random::<u64>(), "the same random numbers drawn");
+        let gap = weight_gap(&fast.vars, &reference.vars);
+        assert!(gap < 1e-4, "weights (targets included) {gap} apart after 40 steps");
+    }
+
+    #[test]
+    fn the_in_place_soft_update_equals_the_tensor_one_bit_for_bit() {
+        use rand::SeedableRng;
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
+        let config = Td3Config { hidden: vec![16], tau: 0.005, ..Td3Config::default() };
+        let a = Td3::new(config.clone(), 9, 2, &mut rng).unwrap();
+        // Move the online networks away from their targets first.
+        for (name, v) in a.vars.named.iter().filter(|(n, _)| !n.starts_with("target_")) {
+            let moved =
+                (v.as_tensor() + Tensor::randn(0f32, 1.0, v.shape(), &candle_core::Device::Cpu).unwrap()).unwrap();
+            v.set(&moved).unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+        let b_vars = a.vars.deep_copy().unwrap();
+        let b = Td3 { vars: b_vars, ..Td3::new(config, 9, 2, &mut rng).unwrap() };
+        a.soft_update_in_place().unwrap();
+        b.soft_update().unwrap();
+        for ((name, x), (_, y)) in a.vars.named.iter().zip(&b.vars.named) {
+            let (x, y) = (
+                x.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+                y.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            );
+            assert_eq!(x, y, "{name}");
+        }
     }
 }

@@ -52,11 +52,24 @@ struct Report {
     navfn_propagations_per_tick: f64,
     navfn_cell_updates_per_propagation: f64,
     navfn_ns_per_cell_update: f64,
-    /// Discrete APPLE network updates alone (721 → 128 → 128 → 7 × 3 levels, the default batch,
-    /// forward + backward + Adam), one thread, per second.
+    /// Learner updates alone on random batches of the default size, one thread, the best of
+    /// `repeats` one-second passes, per second: discrete APPLE (721 → 128 → 128 → 7 × 3 levels,
+    /// forward + backward + Adam), continuous APPLE (critic, actor and α steps together, 3
+    /// levels) and APPLR's TD3 (2 × 512, a critic step each update, an actor step and the target
+    /// updates every second one).
+    update_steps_per_s_disc: Option<f64>,
+    update_steps_per_s_cont: Option<f64>,
+    update_steps_per_s_td3: Option<f64>,
+    /// Floating-point operations of one update (its matrix products, a multiply and an add per
+    /// term; TD3's averaged over its policy-delay cycle), and the rate they ran at.
+    update_flops_per_step_disc: Option<f64>,
+    update_flops_per_step_cont: Option<f64>,
+    update_flops_per_step_td3: Option<f64>,
+    update_gflops_per_s_disc: Option<f64>,
+    update_gflops_per_s_cont: Option<f64>,
+    update_gflops_per_s_td3: Option<f64>,
+    /// Same as `update_steps_per_s_disc` (the name older reports used).
     update_steps_per_s: Option<f64>,
-    /// The same for continuous APPLE (critic, actor and α steps together).
-    continuous_update_steps_per_s: Option<f64>,
     update_batch_size: usize,
     /// End-to-end discrete APPLE training (simulation + planner + oracle + learning) on the BARN
     /// training worlds with all cores, feedback signals per wall second.
@@ -65,10 +78,42 @@ struct Report {
     build_profile: &'static str,
 }
 
-/// Network updates per second on random data of the right shapes.
-fn update_rate(method: appl_learn::Method, seconds: f64) -> Result<(f64, usize)> {
+/// One learner's update throughput: steps per second and FLOPs per step.
+#[derive(Clone, Copy)]
+struct UpdateRate {
+    steps_per_s: f64,
+    flops_per_step: f64,
+}
+
+impl UpdateRate {
+    fn gflops_per_s(&self) -> f64 {
+        self.steps_per_s * self.flops_per_step / 1e9
+    }
+}
+
+/// The best of `repeats` passes of `seconds` each of `step(i)`, in steps per second.
+fn best_rate(repeats: usize, seconds: f64, step: &mut dyn FnMut(usize) -> Result<()>) -> Result<f64> {
+    for i in 0..4 {
+        step(i)?;
+    }
+    let mut best = 0.0f64;
+    for _ in 0..repeats {
+        let t0 = Instant::now();
+        let mut n = 0usize;
+        while t0.elapsed().as_secs_f64() < seconds {
+            step(n)?;
+            n += 1;
+        }
+        best = best.max(n as f64 / t0.elapsed().as_secs_f64());
+    }
+    Ok(best)
+}
+
+/// APPLE network updates per second on random data of the right shapes, and the batch size.
+fn update_rate(method: appl_learn::Method, repeats: usize, seconds: f64) -> Result<(UpdateRate, usize)> {
     use appl_learn::dataset::Batch;
     use appl_learn::observation::OBS_DIM;
+    use appl_learn::policy::Learner;
     use rand::Rng;
     let levels = appl_learn::feedback::Levels::Discrete(3);
     let hyper = appl_learn::train::Hyper::paper(method, levels);
@@ -87,16 +132,42 @@ fn update_rate(method: appl_learn::Method, seconds: f64) -> Result<(f64, usize)>
             level: (0..b).map(|_| rng.random_range(0..3)).collect(),
         })
         .collect();
-    for batch in &batches[..10] {
-        learner.update(batch, &mut rng)?;
-    }
-    let t0 = Instant::now();
-    let mut n = 0usize;
-    while t0.elapsed().as_secs_f64() < seconds {
-        learner.update(&batches[n % batches.len()], &mut rng)?;
-        n += 1;
-    }
-    Ok((n as f64 / t0.elapsed().as_secs_f64(), b))
+    let flops_per_step = match &learner {
+        Learner::Discrete(d) => d.flops_per_update(b),
+        Learner::Continuous(c) => c.flops_per_update(b),
+    };
+    let steps_per_s = best_rate(repeats, seconds, &mut |i| {
+        learner.update(&batches[i % batches.len()], &mut rng)?;
+        Ok(())
+    })?;
+    Ok((UpdateRate { steps_per_s, flops_per_step }, b))
+}
+
+/// APPLR's TD3 updates per second (its default networks and batch) on random transitions.
+fn td3_update_rate(repeats: usize, seconds: f64) -> Result<UpdateRate> {
+    use appl_learn::applr::{APPLR_OBS_DIM, ApplrHyper};
+    use appl_learn::td3::Td3Batch;
+    use rand::Rng;
+    let hyper = ApplrHyper::default();
+    let mut agent = hyper.agent(0)?;
+    let mut rng = appl_world::seed::stream(0, &[2]);
+    let (b, act) = (hyper.td3.batch_size, agent.act_dim);
+    let batches: Vec<Td3Batch> = (0..16)
+        .map(|_| Td3Batch {
+            size: b,
+            obs: (0..b * APPLR_OBS_DIM).map(|_| rng.random_range(-0.5..0.5)).collect(),
+            action: (0..b * act).map(|_| rng.random_range(-1.0..1.0)).collect(),
+            ret: (0..b).map(|_| rng.random_range(-1.0..1.0)).collect(),
+            next_obs: (0..b * APPLR_OBS_DIM).map(|_| rng.random_range(-0.5..0.5)).collect(),
+            discount: vec![hyper.td3.gamma.powi(hyper.td3.n_step as i32) as f32; b],
+        })
+        .collect();
+    let flops_per_step = agent.flops_per_update(b);
+    let steps_per_s = best_rate(repeats, seconds, &mut |i| {
+        agent.update(&batches[i % batches.len()], &mut rng)?;
+        Ok(())
+    })?;
+    Ok(UpdateRate { steps_per_s, flops_per_step })
 }
 
 /// End-to-end training throughput with `threads` collectors.
@@ -259,13 +330,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         dwa_and_move_base: parts.dwa_and_move_base * per,
     };
     let train_threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let (mut update_steps_per_s, mut continuous_update_steps_per_s, mut train_feedback_per_s) = (None, None, None);
+    let (mut disc, mut cont, mut td3, mut train_feedback_per_s) = (None, None, None, None);
     let mut update_batch_size = 0;
     if !args.stack_only {
-        let (rate, batch) = update_rate(appl_learn::Method::Discrete, 3.0)?;
-        update_steps_per_s = Some(rate);
+        let (rate, batch) = update_rate(appl_learn::Method::Discrete, args.repeats, 1.0)?;
+        disc = Some(rate);
         update_batch_size = batch;
-        continuous_update_steps_per_s = Some(update_rate(appl_learn::Method::Continuous, 3.0)?.0);
+        cont = Some(update_rate(appl_learn::Method::Continuous, args.repeats, 1.0)?.0);
+        td3 = Some(td3_update_rate(args.repeats, 1.0)?);
         train_feedback_per_s = Some(train_rate(train_threads, args.train_feedback)?);
     }
     let report = Report {
@@ -282,8 +354,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         navfn_propagations_per_tick: propagations as f64 / ticks.max(1) as f64,
         navfn_cell_updates_per_propagation: cell_updates as f64 / propagations.max(1) as f64,
         navfn_ns_per_cell_update: parts.navfn * 1e9 / cell_updates.max(1) as f64,
-        update_steps_per_s,
-        continuous_update_steps_per_s,
+        update_steps_per_s_disc: disc.map(|r| r.steps_per_s),
+        update_steps_per_s_cont: cont.map(|r| r.steps_per_s),
+        update_steps_per_s_td3: td3.map(|r| r.steps_per_s),
+        update_flops_per_step_disc: disc.map(|r| r.flops_per_step),
+        update_flops_per_step_cont: cont.map(|r| r.flops_per_step),
+        update_flops_per_step_td3: td3.map(|r| r.flops_per_step),
+        update_gflops_per_s_disc: disc.map(|r| r.gflops_per_s()),
+        update_gflops_per_s_cont: cont.map(|r| r.gflops_per_s()),
+        update_gflops_per_s_td3: td3.map(|r| r.gflops_per_s()),
+        update_steps_per_s: disc.map(|r| r.steps_per_s),
         update_batch_size,
         train_feedback_per_s,
         train_threads,
@@ -317,13 +397,19 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             report.navfn_cell_updates_per_propagation,
             report.navfn_ns_per_cell_update
         );
-        if let (Some(d), Some(c), Some(t)) =
-            (report.update_steps_per_s, report.continuous_update_steps_per_s, report.train_feedback_per_s)
-        {
+        if let (Some(d), Some(c), Some(t)) = (disc, cont, td3) {
+            let show = |r: UpdateRate| {
+                format!("{:.0}/s ({:.0} MFLOP, {:.1} GFLOP/s)", r.steps_per_s, r.flops_per_step / 1e6, r.gflops_per_s())
+            };
             println!(
-                "APPLE updates         disc {d:.0}/s · cont {c:.0}/s (batch {}, one thread)",
+                "learner updates       APPLE disc {} · cont {} · APPLR TD3 {} (batch {}, one thread)",
+                show(d),
+                show(c),
+                show(t),
                 report.update_batch_size
             );
+        }
+        if let Some(t) = report.train_feedback_per_s {
             println!("APPLE training        {t:.1} feedback signals/s end to end ({} threads)", report.train_threads);
         }
         if cfg!(debug_assertions) {

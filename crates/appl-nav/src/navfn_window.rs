@@ -142,7 +142,7 @@ mod tests {
             for y in 0..800 {
                 for x in 0..800 {
                     let (wx, wy) = map.map_to_world(x, y);
-                    let d = (wx - cx as f64).hypot(wy - cy as f64);
+                    let d = (wx - cx).hypot(wy - cy);
                     if d < 0.2 {
                         map.set_cost(x, y, LETHAL);
                     } else if d < 0.5 {

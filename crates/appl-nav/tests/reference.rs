@@ -569,12 +569,16 @@ fn footprint_costs_equal_the_reference_at_random_poses() {
             // map): any negative cost ends a rollout as −1 alike, so only the value differs.
             let reference = if reference == -3.0 { -1.0 } else { reference };
             assert_eq!(product, reference, "{}: pose ({x}, {y}, {th})", case.label);
-            outcomes[match product {
-                v if v == -2.0 => 1,
-                v if v < 0.0 => 0,
-                0.0 => 2,
-                _ => 3,
-            }] += 1;
+            let outcome = if product == -2.0 {
+                1
+            } else if product < 0.0 {
+                0
+            } else if product == 0.0 {
+                2
+            } else {
+                3
+            };
+            outcomes[outcome] += 1;
         }
     }
     assert!(outcomes.iter().all(|&n| n > 50), "outcomes −1/−2/0/>0: {outcomes:?}");

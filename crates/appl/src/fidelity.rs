@@ -155,7 +155,7 @@ pub fn run(args: &FidelityArgs) -> Result<()> {
                 text.push('\n');
                 file.lock().expect("no writer panics").write_all(text.as_bytes())?;
                 let n = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                if n % 100 == 0 {
+                if n.is_multiple_of(100) {
                     eprintln!("fidelity: {n} of {} jobs", jobs.len());
                 }
                 Ok(job)

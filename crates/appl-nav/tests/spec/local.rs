@@ -198,7 +198,6 @@ pub fn densify(plan: &[[f64; 3]], r: f64) -> Vec<[f64; 2]> {
 /// the search reached, N + 1 where it never arrived).
 pub struct Field {
     pub dist: Vec<f64>,
-    pub goal: Option<(usize, usize)>,
 }
 
 /// The path field (`setTargetCells`, with the robot's filled footprint exempt from the obstacle
@@ -271,7 +270,7 @@ pub fn field(
             queue.push_back(m);
         }
     }
-    Field { dist, goal }
+    Field { dist }
 }
 
 /// Everything one `findBestPath` call works with.

@@ -414,20 +414,43 @@ mod tests {
     }
 
     #[test]
-    fn polygon_fill_versions_differ_only_on_the_top_row() {
+    fn noetic_fill_lists_each_columns_top_cell_once_more_and_covers_the_same_cells() {
         let m = Costmap2D::new(20, 20, 1.0, [0.0, 0.0], FREE);
-        let square = [(2, 2), (2, 6), (6, 6), (6, 2)];
-        let count = |fill| {
+        // A triangle whose columns have different tops. Its outline, traced by hand (spec §1.5):
+        //   (1,1)→(5,3): (1,1) (2,2) (3,2) (4,3) (5,3)
+        //   (5,3)→(1,5): (5,3) (4,4) (3,4) (2,5) (1,5)
+        //   (1,5)→(1,1): (1,5) (1,4) (1,3) (1,2) (1,1)
+        // so columns 1…5 span y 1–5, 2–5, 2–4, 3–4 and 3–3.
+        let triangle = [(1, 1), (5, 3), (1, 5)];
+        let fill = |mode| {
             let mut cells = vec![];
-            m.convex_fill_cells(&square, &mut cells, fill);
-            let set: std::collections::BTreeSet<_> = cells.into_iter().collect();
-            set
+            m.convex_fill_cells(&triangle, &mut cells, mode);
+            cells
         };
-        let melodic = count(PolygonFill::Melodic);
-        let noetic = count(PolygonFill::Noetic);
-        assert_eq!(noetic.len(), 25);
-        assert!(melodic.is_subset(&noetic));
-        // The outline already contains the top row, so both cover the same 5×5 square here.
-        assert_eq!(melodic.len(), 25);
+        let (melodic, noetic) = (fill(PolygonFill::Melodic), fill(PolygonFill::Noetic));
+        // 15 outline cells, then the column runs: Melodic stops below each top (4 + 3 + 2 + 1 + 0
+        // cells), Noetic includes it (one more per column).
+        assert_eq!((melodic.len(), noetic.len()), (25, 30));
+        let mut extra = noetic.clone();
+        for c in &melodic {
+            let k = extra.iter().position(|e| e == c).expect("Noetic lists every cell Melodic does");
+            extra.remove(k);
+        }
+        assert_eq!(extra, vec![(1, 5), (2, 5), (3, 4), (4, 4), (5, 3)], "each column's top, once more");
+        // Each top is an outline cell already, so both cover the same 15 cells (and a costmap
+        // filled with either is the same).
+        let covered: std::collections::BTreeSet<(usize, usize)> =
+            [(1, 1..=5), (2, 2..=5), (3, 2..=4), (4, 3..=4), (5, 3..=3)]
+                .into_iter()
+                .flat_map(|(x, ys)| ys.map(move |y| (x, y)))
+                .collect();
+        assert_eq!(melodic.iter().copied().collect::<std::collections::BTreeSet<_>>(), covered);
+        assert_eq!(noetic.iter().copied().collect::<std::collections::BTreeSet<_>>(), covered);
+        let world_triangle = [[1.5, 1.5], [5.5, 3.5], [1.5, 5.5]];
+        let (mut a, mut b) = (m.clone(), m.clone());
+        assert!(a.set_convex_polygon_cost(&world_triangle, LETHAL, PolygonFill::Melodic));
+        assert!(b.set_convex_polygon_cost(&world_triangle, LETHAL, PolygonFill::Noetic));
+        assert_eq!(a, b);
+        assert_eq!(a.data().iter().filter(|&&v| v == LETHAL).count(), 15);
     }
 }

@@ -619,11 +619,26 @@ mod tests {
         let mut map = static_map(4.0, fp, r_in);
         let scan = LaserPoints { origin: [0.5, 2.025], points: vec![[2.025, 2.025]] };
         map.update([0.2, 2.0, 0.0], &scan);
+        assert_eq!(map.master().cost(47, 40), 0);
         assert_eq!(map.master().cost(48, 40), 0);
+        // The robot moves 1.6 m away and sees nothing: two updates later the update window (this
+        // and the last update's bounds, grown by ρ) no longer reaches the obstacle at (40, 40).
+        let away = LaserPoints { origin: [0.5, 0.4], points: vec![] };
+        for _ in 0..2 {
+            map.update([0.2, 0.4, 0.0], &away);
+        }
         map.set_inflation_radius(0.55);
-        // No new returns at all: only the re-inflation can change the far cells.
-        map.update([0.2, 2.0, 0.0], &LaserPoints { origin: [0.5, 2.025], points: vec![] });
-        assert!(map.master().cost(48, 40) > 0);
-        assert_eq!(map.master().cost(40, 40), LETHAL);
+        // Only a re-inflation of the whole map can change the cells around the obstacle now.
+        // ρ = 0.55 reaches ceil(0.55 / 0.05) = 11 cells; d cells away costs
+        // trunc(252·e^(−10·(0.05·d − 0.265))).
+        map.update([0.2, 0.4, 0.0], &away);
+        let m = map.master();
+        assert_eq!(m.cost(40, 40), LETHAL);
+        assert_eq!(m.cost(46, 40), 177); // 0.30 m: the same kernel value as before
+        assert_eq!(m.cost(47, 40), 107); // 0.35 m: 252·e^(−0.85) = 107.7
+        assert_eq!(m.cost(48, 40), 65); // 0.40 m: 252·e^(−1.35) = 65.3
+        assert_eq!(m.cost(51, 40), 14); // 0.55 m: 252·e^(−2.85) = 14.6
+        assert_eq!(m.cost(52, 40), 0);
+        assert_eq!(m.cost(40, 51), 14); // and in every direction
     }
 }

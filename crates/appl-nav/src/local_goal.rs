@@ -58,12 +58,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn straight_plan_ahead_and_to_the_left() {
+    fn straight_plan_ahead_to_the_right_and_to_the_left() {
         let plan: Vec<PlanPose> = (0..20).map(|i| [i as f64 * 0.025, 0.0, 0.0]).collect();
         assert!(local_goal_direction(&plan, [0.0, 0.0, 0.0], [5.0, 0.0]).abs() < 1e-12);
         // Robot facing +y: a plan along +x is 90° to its right.
         let g = local_goal_direction(&plan, [0.0, 0.0, std::f64::consts::FRAC_PI_2], [5.0, 0.0]);
         assert!((g + std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        // Robot facing −y: the same plan is 90° to its left.
+        let g = local_goal_direction(&plan, [0.0, 0.0, -std::f64::consts::FRAC_PI_2], [5.0, 0.0]);
+        assert!((g - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
     }
 
     #[test]

@@ -305,11 +305,30 @@ mod tests {
 
     #[test]
     fn library_is_the_papers_table_1() {
-        let t4 = ParamSet::parse("theta4").unwrap();
-        assert_eq!(t4.values, [1.91, 1.70, 10.0, 47.0, 0.08, 0.71, 0.35, 0.23]);
-        assert_eq!(ParamSet::parse("open_space").unwrap(), t4);
-        assert_eq!(ParamSet::parse("default").unwrap().values, [0.5, 1.57, 6.0, 20.0, 0.1, 0.75, 1.0, 0.3]);
-        assert!(ParamSet::library_all().iter().all(|p| p.validate().is_ok()));
+        // Table 1 of the paper (v w s t o p g i), with the APPLI code's names for the sets.
+        let table: [(&str, [f64; DIM]); 7] = [
+            ("default", [0.50, 1.57, 6.0, 20.0, 0.10, 0.75, 1.00, 0.30]),
+            ("curve", [0.26, 2.00, 13.0, 44.0, 0.57, 0.76, 0.94, 0.02]),
+            ("narrow_corridor", [0.22, 0.87, 13.0, 31.0, 0.30, 0.36, 0.71, 0.30]),
+            ("open_space", [1.91, 1.70, 10.0, 47.0, 0.08, 0.71, 0.35, 0.23]),
+            ("narrow_entrance", [0.72, 0.73, 19.0, 59.0, 0.62, 1.00, 0.32, 0.24]),
+            ("normal_1", [0.37, 1.33, 9.0, 6.0, 0.95, 0.83, 0.93, 0.01]),
+            ("normal_2", [0.31, 1.05, 17.0, 20.0, 0.45, 0.61, 0.22, 0.23]),
+        ];
+        assert_eq!(ParamSet::library_all().len(), 7);
+        for (k, (name, values)) in table.iter().enumerate() {
+            let theta = ParamSet::parse(&format!("theta{}", k + 1)).unwrap();
+            assert_eq!((theta.name.as_str(), theta.values), (format!("theta{}", k + 1).as_str(), *values));
+            assert_eq!(ParamSet::parse(name).unwrap(), theta, "{name}");
+            assert!(theta.validate().is_ok(), "{name}");
+        }
+        assert_eq!(ParamSet::parse("default").unwrap(), ParamSet::default_dwa());
+        // The table's min and max rows are the box (π written 3.14, as in the table).
+        let min = [0.2, 0.31, 4.0, 8.0, 0.10, 0.10, 0.01, 0.10];
+        #[allow(clippy::approx_constant)]
+        let max = [2.0, 3.14, 20.0, 40.0, 1.50, 2.00, 1.00, 0.60];
+        assert_eq!(PARAMS.map(|p| p.min), min);
+        assert_eq!(PARAMS.map(|p| p.max), max);
     }
 
     #[test]

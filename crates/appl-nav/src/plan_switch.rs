@@ -100,8 +100,14 @@ mod tests {
         let b = line(&[[0.52, 2.01], [2.0, 3.3], [3.5, 2.0]]);
         assert!(!plans_enclose_obstacle(&m, &a, &b));
         assert!(!plans_enclose_obstacle(&m, &a, &a), "a plan against itself");
-        // Far from the map (no cells) and degenerate plans.
+        // A one-point plan forms no loop.
         assert!(!plans_enclose_obstacle(&m, &a[..1], &b));
+        // Beside the map: the two sides of a loop 8 m to the right of the obstacle. Its rows are
+        // the map's, its columns (170–230) all past the map's 80.
+        let shift = |p: &[PlanPose]| p.iter().map(|q| [q[0] + 8.0, q[1], q[2]]).collect::<Vec<_>>();
+        let (left, right) =
+            (shift(&line(&[[0.5, 2.0], [2.0, 3.0], [3.5, 2.0]])), shift(&line(&[[0.5, 2.0], [2.0, 1.0], [3.5, 2.0]])));
+        assert!(!plans_enclose_obstacle(&m, &left, &right));
     }
 
     #[test]

@@ -38,10 +38,9 @@ fn open_space_parameters_drive_faster_than_the_default_in_open_worlds() {
     let w = World::barn(5).unwrap();
     let (default, _) = episode(&w, &ParamSet::default_dwa(), NavConfig::default(), SimConfig::noiseless(), 0);
     let (fast, _) = episode(&w, &ParamSet::parse("theta4").unwrap(), NavConfig::default(), SimConfig::noiseless(), 0);
-    assert!(default.success);
-    if fast.success {
-        assert!(fast.time_s < default.time_s, "θ4 {fast:?} vs θ1 {default:?}");
-    }
+    assert!(default.success, "θ1 {default:?}");
+    assert!(fast.success, "θ4 {fast:?}");
+    assert!(fast.time_s < default.time_s, "θ4 {fast:?} vs θ1 {default:?}");
 }
 
 #[test]
@@ -87,10 +86,56 @@ fn switching_parameters_while_driving_takes_effect_and_is_recorded() {
     assert_eq!(trace.samples.last().unwrap().params.as_deref(), Some("custom"));
     let top = trace.samples.iter().map(|s| s.v).fold(0.0, f64::max);
     assert!(top > 0.6, "faster than θ1 allows after the switch: {top}");
-    // Both costmaps were re-inflated with the new radius: a lethal cell now has cost ≥ 1 half a
-    // metre away in the local costmap.
+    // Both costmaps were re-inflated with the new radius, not only reconfigured.
     assert_eq!(nav.move_base.local.config().inflation_radius, 0.5);
     assert_eq!(nav.move_base.global.config().inflation_radius, 0.5);
+    let band = assert_inflated_to_half_a_metre(nav.move_base.local.master(), "local");
+    assert!(band > 100, "local: only {band} cells 0.3–0.5 m from an obstacle");
+    let band = assert_inflated_to_half_a_metre(nav.move_base.global.master(), "global");
+    assert!(band > 1000, "global: only {band} cells 0.3–0.5 m from an obstacle");
+}
+
+/// Checks every cell of `map` against inflation radius 0.5 m (spec §1.6, Jackal r_in = 0.265,
+/// κ = 10): with ρ = 0.5 the kernel reaches ceil(0.5 / 0.05) = 10 cells, so a cell d ≤ 10 cells
+/// from the nearest lethal cell costs between cost(10) = trunc(252·e^(−10·(0.5 − 0.265))) = 24
+/// and cost(d) (propagation may reach it from a farther source first), and a farther cell 0.
+/// θ1's 0.3 m would leave the cells more than 6 and up to 10 cells away at 0. Returns how many
+/// cells lie in that band. Cells within 10 cells of the map's edge are skipped: a rolling window keeps costs from
+/// obstacles that have rolled off it.
+fn assert_inflated_to_half_a_metre(map: &Costmap2D, name: &str) -> usize {
+    const REACH: i64 = 10;
+    let kernel = |d: f64| {
+        if d * 0.05 <= 0.265 { 253 } else { (252.0 * (-10.0 * (d * 0.05 - 0.265)).exp()) as u8 }
+    };
+    let (nx, ny) = (map.size_x() as i64, map.size_y() as i64);
+    let mut nearest = vec![f64::INFINITY; map.data().len()];
+    for (k, _) in map.data().iter().enumerate().filter(|&(_, &v)| v == LETHAL) {
+        let (lx, ly) = ((k as i64) % nx, (k as i64) / nx);
+        for y in (ly - REACH).max(0)..=(ly + REACH).min(ny - 1) {
+            for x in (lx - REACH).max(0)..=(lx + REACH).min(nx - 1) {
+                let d = ((x - lx) as f64).hypot((y - ly) as f64);
+                let c = &mut nearest[(y * nx + x) as usize];
+                *c = c.min(d);
+            }
+        }
+    }
+    let mut band = 0;
+    for y in REACH..ny - REACH {
+        for x in REACH..nx - REACH {
+            let (cost, d) = (map.cost(x as usize, y as usize), nearest[(y * nx + x) as usize]);
+            if d == 0.0 {
+                continue;
+            }
+            if d > REACH as f64 {
+                assert_eq!(cost, 0, "{name} ({x}, {y}): {d:.2} cells from the nearest obstacle");
+            } else {
+                let (lo, hi) = (kernel(REACH as f64), kernel(d));
+                assert!(lo <= cost && cost <= hi, "{name} ({x}, {y}): cost {cost} at {d:.2} cells, not in {lo}..={hi}");
+                band += usize::from(d > 6.0);
+            }
+        }
+    }
+    band
 }
 
 #[test]

@@ -275,8 +275,17 @@ mod tests {
         assert!(svg.starts_with("<svg"));
         // One polygon per cylinder, plus goal and start.
         let polygons = svg.matches("<polygon").count();
-        assert!(polygons >= world.obstacles.len() + 2, "{polygons}");
+        assert_eq!(polygons, world.obstacles.len() + 2);
         assert!(svg.contains("barn:0"));
+        // The path is one line in its colour (#1F77B4) through every distinct path cell; the
+        // legend's sample line has two points.
+        let lines: Vec<usize> = svg
+            .split("<polyline")
+            .skip(1)
+            .filter(|e| e.contains("stroke=\"#1F77B4\""))
+            .map(|e| e.split("points=\"").nth(1).unwrap().split('"').next().unwrap().split_whitespace().count())
+            .collect();
+        assert!(lines.contains(&world.path_points().len()), "{lines:?} vs {} path points", world.path_points().len());
     }
 
     #[test]

@@ -163,19 +163,50 @@ fn a_robot_that_never_moves_times_out_at_the_limit() {
     assert!(sim.record().timeout);
 }
 
+/// The first hit of the ray `o + t·(cos a, sin a)`, `range_min ≤ t ≤ range_max`, with any of the
+/// cylinders: the smaller root of |o + t·u − c|² = r², written out (no index, no fan).
+fn closed_form_range(obstacles: &[Circle], o: [f64; 2], a: f64) -> Option<f64> {
+    let u = [a.cos(), a.sin()];
+    let mut best: Option<f64> = None;
+    for c in obstacles {
+        let (fx, fy) = (o[0] - c.x, o[1] - c.y);
+        let b = fx * u[0] + fy * u[1];
+        let disc = b * b - (fx * fx + fy * fy - c.r * c.r);
+        if disc < 0.0 {
+            continue;
+        }
+        let t = -b - disc.sqrt();
+        if (0.1..=30.0).contains(&t) && best.is_none_or(|b| t < b) {
+            best = Some(t);
+        }
+    }
+    best
+}
+
 #[test]
 fn observed_scan_is_taken_from_the_mounted_laser() {
     let world = World::barn(3).unwrap();
     let mut sim = Sim::new(SimConfig::noiseless()).unwrap();
     let obs = sim.reset(&world, 0);
-    let laser_pose = obs.pose.compose(&sim.config().laser.mount);
-    assert!((laser_pose.y - (obs.pose.y + 0.055)).abs() < 1e-12);
-    let mut expected = Vec::new();
-    sim.laser().cast_into(sim.index(), &laser_pose, &mut expected);
-    assert_eq!(obs.scan.ranges, expected);
     assert_eq!(obs.scan.ranges.len(), 720);
-    // From the start, the back wall (y = 0.075) is seen at the sides of the field of view.
-    assert!(obs.scan.ranges.iter().all(|r| r.is_infinite() || (0.1..=30.0).contains(r)));
+    // The UST-10 sits 0.055 m ahead of base_link, unrotated; beam i is at
+    // −2.35619 + i·4.71238/719 rad from the heading.
+    let p = obs.pose;
+    let laser = [p.x + 0.055 * p.yaw.cos(), p.y + 0.055 * p.yaw.sin()];
+    let mut hits = 0;
+    for (i, &r) in obs.scan.ranges.iter().enumerate() {
+        let a = p.yaw - 2.35619 + i as f64 * (4.71238 / 719.0);
+        match (closed_form_range(&world.obstacles, laser, a), r.is_finite()) {
+            (Some(want), true) => {
+                assert!((r as f64 - want).abs() < 1e-5, "beam {i}: {r} vs {want}");
+                hits += 1;
+            }
+            (None, false) => {}
+            (want, _) => panic!("beam {i}: {r} vs {want:?}"),
+        }
+    }
+    // From the start the corridor walls and the field fill most of the view.
+    assert!(hits > 500, "{hits} beams hit");
 }
 
 #[test]

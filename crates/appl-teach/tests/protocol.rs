@@ -295,9 +295,11 @@ async fn a_hidden_page_or_a_stopped_heartbeat_pauses_the_robot_and_makes_no_labe
             v["type"] == "label" && v["tick_end"].as_u64().unwrap() > paused_at
         })
         .await;
-    if after["tick_start"].as_u64().unwrap() < paused_at {
-        assert!(after["value"].is_null(), "the window cut by the pause is not labelled: {after}");
-    }
+    // Unless the pause fell on a window boundary, that label is the cut window's, and it is void;
+    // a window wholly after the pause is labelled as usual (silence is good).
+    let cut = after["tick_start"].as_u64().unwrap() < paused_at;
+    let expected = if cut { Value::Null } else { json!("good") };
+    assert_eq!(after["value"], expected, "the window cut by the pause is not labelled, the rest are: {after}");
     // Heartbeat stops (the tab froze): paused within the timeout.
     c.beating = false;
     let s = c.until("a heartbeat pause", |v| v["type"] == "state" && v["state"] == "paused").await;

@@ -83,6 +83,28 @@ fn negative_only_silence_is_good_and_a_press_marks_its_own_window_bad() {
 }
 
 #[test]
+fn a_pause_for_lost_attention_voids_the_window_it_cuts_and_a_teachers_pause_does_not() {
+    for (voids, expected) in [(true, None), (false, Some(Judgement::Good))] {
+        let mut s = session(Mode::NegativeOnly, Resume::default());
+        s.start();
+        let mut events = drive(&mut s, 25, &[]);
+        let cut = s.tick();
+        events.extend(s.pause("the page is hidden", voids));
+        // Paused, nothing moves.
+        events.extend(drive(&mut s, 10, &[]));
+        assert_eq!(s.tick(), cut);
+        events.extend(s.start());
+        // Past the cut window's end and its grace, and a few windows more.
+        events.extend(drive(&mut s, 60, &[]));
+        let ls = labels(&events);
+        let (cut_windows, others): (Vec<_>, Vec<_>) = ls.iter().partition(|l| l.tick_start < cut && cut < l.tick_end);
+        assert_eq!(cut_windows.len(), 1, "one window spans tick {cut}: {ls:?}");
+        assert_eq!(cut_windows[0].value, expected, "voids = {voids}: {:?}", cut_windows[0]);
+        assert!(others.len() >= 4 && others.iter().all(|l| l.value == Some(Judgement::Good)), "{others:?}");
+    }
+}
+
+#[test]
 fn explicit_mode_labels_only_the_windows_someone_pressed_in() {
     let mut s = session(Mode::Explicit, Resume::default());
     s.start();
@@ -109,7 +131,11 @@ fn feedback_outside_a_taught_trial_or_for_unseen_ticks_is_refused() {
 
 #[test]
 fn deploy_drives_the_learned_policy_then_default_with_the_same_seed() {
-    let mut s = session(Mode::NegativeOnly, Resume::default());
+    // With the simulator's noise on, so that the seed decides the run.
+    let cfg = SessionConfig { sim: SimConfig::default(), ..config(Mode::NegativeOnly) };
+    let h = hyper();
+    let learner = InlineLearner::new(h.learner(7, 5).unwrap(), h.clone(), 5);
+    let mut s = TeachSession::new(cfg.clone(), Box::new(learner), Resume::default()).unwrap();
     s.start();
     drive(&mut s, 100, &[]);
     s.deploy();
@@ -127,15 +153,21 @@ fn deploy_drives_the_learned_policy_then_default_with_the_same_seed() {
     let d = result.expect("the deployment finishes");
     assert_eq!(s.trials().len(), 1);
     assert_eq!(s.trials()[0].outcome.outcome, "aborted");
-    // Default's drive equals an independent run of θ1 with the deployment's seed.
-    let cfg = config(Mode::NegativeOnly);
-    let mut sim = Sim::new(cfg.sim.clone()).unwrap();
-    let mut nav = Navigator::new(NavConfig::default(), &ParamSet::default_dwa(), &cfg.sim.laser).unwrap();
+    // Default's drive equals an independent run of θ1 with the deployment's seed, and not one
+    // with another seed.
+    let theta1 = |seed: u64| {
+        let mut sim = Sim::new(cfg.sim.clone()).unwrap();
+        let mut nav = Navigator::new(NavConfig::default(), &ParamSet::default_dwa(), &cfg.sim.laser).unwrap();
+        run_episode(&cfg.world, &mut sim, &mut nav, seed, "theta1", false, &mut |_| None).unwrap().record
+    };
     let seed = derive(5, &[label("deploy")]);
-    let reference = run_episode(&cfg.world, &mut sim, &mut nav, seed, "theta1", false, &mut |_| None).unwrap();
+    let (reference, other) = (theta1(seed), theta1(seed + 1));
     assert_eq!(d.seed, seed);
-    assert_eq!(d.default.time_s, reference.record.time_s);
-    assert_eq!(d.default.outcome == "success", reference.record.success);
+    assert_eq!(
+        (d.default.time_s, d.default.path_length_m, d.default.outcome == "success"),
+        (reference.time_s, reference.path_length_m, reference.success)
+    );
+    assert_ne!(d.default.path_length_m, other.path_length_m, "the seed matters to this run");
     assert!(d.learned.time_s > 0.0);
 }
 

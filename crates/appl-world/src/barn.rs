@@ -123,9 +123,20 @@ mod tests {
     fn containment_corridor_has_96_cylinders_at_documented_places() {
         let c = containment_cylinders();
         assert_eq!(c.len(), 96);
-        assert!(c.iter().any(|c| (c.x + 4.425).abs() < 1e-12 && (c.y - 0.075).abs() < 1e-12));
-        assert!(c.iter().any(|c| (c.x + 0.075).abs() < 1e-12 && (c.y - 5.025).abs() < 1e-9));
-        assert!(c.iter().all(|c| c.y < 5.1));
+        // data/barn/README.md: a back wall at y = 0.075 for x = −0.075 … −4.425 and side walls at
+        // x = −0.075 and x = −4.425 for y = 0.225 … 5.025, all on the 0.15 m lattice.
+        let on_lattice = |v: f64, first: f64, last: f64| {
+            let k = (v - first) / 0.15;
+            (k - k.round()).abs() < 1e-9 && v >= first.min(last) - 1e-9 && v <= first.max(last) + 1e-9
+        };
+        let back = c.iter().filter(|c| (c.y - 0.075).abs() < 1e-12 && on_lattice(c.x, -0.075, -4.425)).count();
+        let side = |x: f64| c.iter().filter(|c| (c.x - x).abs() < 1e-12 && on_lattice(c.y, 0.225, 5.025)).count();
+        assert_eq!((back, side(-0.075), side(-4.425)), (30, 33, 33));
+        assert!(c.iter().all(|c| c.r == 0.075));
+        // No cylinder twice: the walls meet without overlapping.
+        for (i, a) in c.iter().enumerate() {
+            assert!(c[i + 1..].iter().all(|b| (a.x - b.x).hypot(a.y - b.y) > 0.1), "{a:?} twice");
+        }
     }
 
     #[test]

@@ -313,9 +313,23 @@ mod tests {
 
     #[test]
     fn settings_are_the_datasets_twelve() {
-        assert_eq!(SETTINGS[0], CaSettings { fill: 0.15, smooth_iterations: 2 });
-        assert_eq!(SETTINGS[5], CaSettings { fill: 0.20, smooth_iterations: 4 });
-        assert_eq!(SETTINGS[11], CaSettings { fill: 0.30, smooth_iterations: 4 });
+        // Fill 0.15, 0.20, 0.25, 0.30 in the outer loop, 2, 3, 4 smoothing passes in the inner.
+        let expected: Vec<(f64, usize)> = vec![
+            (0.15, 2),
+            (0.15, 3),
+            (0.15, 4),
+            (0.20, 2),
+            (0.20, 3),
+            (0.20, 4),
+            (0.25, 2),
+            (0.25, 3),
+            (0.25, 4),
+            (0.30, 2),
+            (0.30, 3),
+            (0.30, 4),
+        ];
+        let ours: Vec<(f64, usize)> = SETTINGS.iter().map(|s| (s.fill, s.smooth_iterations)).collect();
+        assert_eq!(ours, expected);
     }
 
     #[test]

@@ -118,7 +118,7 @@ mod tests {
         assert_eq!(ray_circle([0.0, 0.51], [1.0, 0.0], &c, 0.0), None);
         // Behind the origin.
         assert_eq!(ray_circle([0.0, 0.0], [-1.0, 0.0], &c, 0.0), None);
-        // 3-4-5 triangle: circle centred at (4, 3) radius 1 along the 45° diagonal.
+        // A circle of radius 1 centred on the 45° diagonal, √32 from the origin.
         let s = std::f64::consts::FRAC_1_SQRT_2;
         let c = Circle { x: 4.0, y: 4.0, r: 1.0 };
         let t = ray_circle([0.0, 0.0], [s, s], &c, 0.0).unwrap();

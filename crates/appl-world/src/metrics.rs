@@ -197,14 +197,24 @@ mod tests {
     }
 
     #[test]
-    fn metrics_of_a_barn_world_are_in_plausible_ranges() {
+    fn metrics_of_barn_worlds_keep_their_invariants() {
         for i in [0, 150, 299] {
             let (grid, path) = crate::barn::load(i).unwrap();
+            let cspace = grid.dilate_square(JACKAL_RADIUS_CELLS);
             let m = DifficultyMetrics::of_world(&grid, &path);
-            assert!(m.distance_to_closest_obstacle >= 1.0, "{m:?}");
-            assert!(m.characteristic_dimension >= 0.0);
-            assert!(m.tortuosity >= 1.0 && m.tortuosity < 2.0);
-            assert!((0.0..=16.0).contains(&m.dispersion));
+            // Every path cell is free C-space with a wall somewhere: at least a cell away.
+            assert!(m.distance_to_closest_obstacle >= 1.0, "world {i}: {m:?}");
+            assert!(m.characteristic_dimension >= 0.0, "world {i}: {m:?}");
+            assert!(m.tortuosity >= 1.0 && m.tortuosity < 2.0, "world {i}: {m:?}");
+            // Going round a closed circle of 16 rays, open ↔ wall changes come in pairs, so each
+            // path cell's count is even; and every world has walls near some of its path.
+            let per_cell: Vec<f64> = path.iter().map(|&c| dispersion(&cspace, c, DISPERSION_RADIUS)).collect();
+            for (c, d) in path.iter().zip(&per_cell) {
+                assert!(*d >= 0.0 && d % 2.0 == 0.0 && *d <= 16.0, "world {i} cell {c:?}: dispersion {d}");
+            }
+            assert!(per_cell.iter().any(|&d| d > 0.0), "world {i}: no wall near any path cell");
+            let mean = per_cell.iter().sum::<f64>() / per_cell.len() as f64;
+            assert!((m.dispersion - mean).abs() < 1e-12, "world {i}: the mean over the path, repeated cell included");
         }
     }
 }

@@ -140,20 +140,31 @@ mod tests {
     #[test]
     fn field_cylinders_sit_on_cell_centres_inside_the_field() {
         let w = World::barn(0).unwrap();
-        for c in &w.obstacles[..w.obstacles.len() - 96] {
-            assert!(c.x > -4.5 && c.x < 0.0 && c.y > 5.1 && c.y < 9.6);
-            let r = (c.x - barn::ROW0_X) / CELL_SIZE;
-            assert!((r - r.round()).abs() < 1e-9);
+        let field = &w.obstacles[..w.obstacles.len() - 96];
+        for c in field {
+            assert!(c.x > -4.5 && c.x < 0.0 && c.y > 5.1 && c.y < 9.6, "{c:?}");
+            // Row r at x = −4.425 + 0.15·r, column c at y = 5.175 + 0.15·c (data/barn/README.md).
+            let (r, col) = ((c.x + 4.425) / 0.15, (c.y - 5.175) / 0.15);
+            assert!((r - r.round()).abs() < 1e-9 && (col - col.round()).abs() < 1e-9, "{c:?}");
+            assert!(w.grid.get(r.round() as usize, col.round() as usize), "{c:?} on a free cell");
+            assert_eq!(c.r, 0.075);
         }
     }
 
     #[test]
     fn reference_path_length_is_start_cells_goal() {
-        let w = World::barn(0).unwrap();
-        let l = w.barn_path_length();
-        // Start to goal is 10 m straight; the path can only be longer, and BARN paths are < 14 m.
+        // A straight path along row 15 (its first cell repeated, as in the dataset). run.py puts
+        // row 15 at x = 0.15·15 − 4.575 = −2.325 and columns 0 and 29 at y = 5.075 and 9.425, so
+        // the length is start (−2.25, 3) → (−2.325, 5.075), 29 cells of 0.15 m, then
+        // (−2.325, 9.425) → goal (−2.25, 13).
+        let path = std::iter::once((15, 0)).chain((0..30).map(|c| (15, c))).collect();
+        let w = World::new("straight", Grid::new(30, 30), path).unwrap();
+        let expected = 0.075f64.hypot(2.075) + 29.0 * 0.15 + 0.075f64.hypot(3.575);
+        assert!((w.barn_path_length() - expected).abs() < 1e-9, "{} vs {expected}", w.barn_path_length());
+        assert!((w.optimal_time() - expected / 2.0).abs() < 1e-9);
+        // A real one: longer than the 10 m start–goal line, and BARN paths are < 14 m.
+        let l = World::barn(0).unwrap().barn_path_length();
         assert!(l > 10.0 && l < 14.0, "{l}");
-        assert!((w.optimal_time() - l / 2.0).abs() < 1e-12);
     }
 
     #[test]

@@ -105,6 +105,19 @@ fn simulate_is_deterministic_and_render_draws_its_trace() {
         assert!(out.status.success(), "{}", stderr(&out));
         assert!(std::fs::metadata(&img).unwrap().len() > 10_000);
     }
+    // The drawing holds the trace: one line (the driven colour, #D62728) through every sample,
+    // labelled with the method that drove.
+    let t: serde_json::Value = serde_json::from_slice(&std::fs::read(&trace).unwrap()).unwrap();
+    let samples = t["samples"].as_array().unwrap().len();
+    let svg = std::fs::read_to_string(dir.join("w.svg")).unwrap();
+    let driven: Vec<usize> = svg
+        .split("<polyline")
+        .skip(1)
+        .filter(|e| e.contains("stroke=\"#D62728\""))
+        .map(|e| e.split("points=\"").nth(1).unwrap().split('"').next().unwrap().split_whitespace().count())
+        .collect();
+    assert!(samples > 100 && driven.contains(&samples), "{driven:?} vs {samples} samples");
+    assert!(svg.contains(&format!("driven ({})", t["method"].as_str().unwrap())));
     std::fs::remove_dir_all(&dir).ok();
 }
 

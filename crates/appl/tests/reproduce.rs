@@ -37,7 +37,7 @@ fn reproduce_trains_runs_compares_reports_and_resumes_without_redoing_anything()
     let o = appl(&args);
     assert!(o.status.success(), "{}", text(&o));
     let out = text(&o);
-    assert!(out.contains("claims reproduced; report:"), "{out}");
+    let claims_line = out.lines().find(|l| l.contains("claims reproduced; report:")).unwrap_or_else(|| panic!("{out}"));
     for f in [
         "runs.jsonl",
         "summary.json",
@@ -62,7 +62,14 @@ fn reproduce_trains_runs_compares_reports_and_resumes_without_redoing_anything()
     assert_eq!(seeds("theta1"), seeds("applr"));
     let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["methods"].as_array().unwrap().len(), 7);
-    assert_eq!(summary["claims"].as_array().unwrap().len(), 11);
+    let claims = summary["claims"].as_array().unwrap();
+    assert_eq!(claims.len(), 11);
+    let verdicts: Vec<&str> = claims.iter().map(|c| c["verdict"].as_str().unwrap()).collect();
+    assert!(verdicts.iter().all(|v| ["reproduced", "not_reproduced", "not_tested"].contains(v)), "{verdicts:?}");
+    let count = |v: &str| verdicts.iter().filter(|&&x| x == v).count();
+    // The closing line counts the verdicts the summary holds, whatever they are.
+    let reproduced = count("reproduced");
+    assert!(claims_line.contains(&format!(": {reproduced} of 11 claims reproduced")), "{claims_line} vs {verdicts:?}");
     assert!(
         summary["comparisons"]
             .as_array()
@@ -80,6 +87,18 @@ fn reproduce_trains_runs_compares_reports_and_resumes_without_redoing_anything()
         "![Fig. 3](figure3.png)",
     ] {
         assert!(report.contains(s), "report has {s}");
+    }
+    // The report's claims table gives each claim the summary's verdict, in the same order.
+    let table = report.split("## The paper's claims").nth(1).unwrap().split("\n## ").next().unwrap();
+    let rows: Vec<&str> = table.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| claim")).collect();
+    assert_eq!(rows.len(), 11, "{table}");
+    for (row, v) in rows.iter().zip(&verdicts) {
+        let shown = match *v {
+            "reproduced" => "| **reproduced** |",
+            "not_reproduced" => "| **not reproduced** |",
+            _ => "| not tested |",
+        };
+        assert!(row.ends_with(shown), "{row} vs {v}");
     }
 
     // Interrupted mid-write: a partial line. The next run removes it, trains and runs nothing.

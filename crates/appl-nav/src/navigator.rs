@@ -17,7 +17,7 @@ pub struct NavObservation<'a> {
     pub local_goal_direction: f64,
     /// Simulated time, s.
     pub time: f64,
-    /// Odometry velocity (v m/s, w rad/s).
+    /// The robot's own velocity estimate (v m/s, w rad/s).
     pub velocity: Twist,
 }
 
@@ -34,7 +34,7 @@ pub enum Phase {
 
 /// A classical planner whose parameters can be switched while it drives.
 pub trait Planner {
-    /// Starts a navigation task: the robot is at `obs.pose`, the goal is the world's.
+    /// Starts a navigation task: the robot is where `obs.odom` says, the goal is the world's.
     fn reset(&mut self, world: &World, obs: &Observation);
     /// dynamic_reconfigure: adopt θ.
     fn set_params(&mut self, params: &ParamSet) -> Result<(), ParamError>;
@@ -45,7 +45,8 @@ pub trait Planner {
     fn local_goal_direction(&self, obs: &Observation) -> f64;
 }
 
-/// move_base + navfn + TrajectoryPlannerROS in the `odom` frame of the robot's start pose.
+/// move_base + navfn + TrajectoryPlannerROS in the robot's `odom` frame: it reads only the
+/// scan and the odometry estimate (`Observation::odom`), never the true pose.
 pub struct Navigator {
     pub move_base: MoveBase,
     laser: LaserConfig,
@@ -67,7 +68,7 @@ impl Navigator {
         })
     }
 
-    /// World pose → odom pose.
+    /// World pose → odom pose (where the estimate is exact; for drawings and tests).
     pub fn to_odom(&self, p: &Pose2) -> [f64; 3] {
         let o = self.odom_origin;
         let (s, c) = o.yaw.sin_cos();
@@ -81,7 +82,9 @@ impl Navigator {
     }
 
     fn project_scan(&mut self, obs: &Observation) {
-        let lp = self.to_odom(&obs.scan.laser_pose);
+        // tf's laser pose for the scan's stamp: where the robot believed it was then.
+        let l = obs.odom.laser_pose;
+        let lp = [l.x, l.y, l.yaw];
         self.points.origin = [lp[0], lp[1]];
         self.points.points.clear();
         let (lo, hi) = (self.laser.range_min as f32, self.laser.range_max as f32);
@@ -104,8 +107,12 @@ impl Navigator {
     pub fn step_with(&mut self, obs: &Observation, hook: &mut dyn FnMut(Phase)) -> Option<Twist> {
         self.project_scan(obs);
         hook(Phase::ScanProjection);
-        let pose = self.to_odom(&obs.pose);
-        let sensing = Sensing { pose, vel: Vel { x: obs.velocity.v, y: 0.0, th: obs.velocity.w }, scan: &self.points };
+        let o = &obs.odom;
+        let sensing = Sensing {
+            pose: [o.pose.x, o.pose.y, o.pose.yaw],
+            vel: Vel { x: o.twist.vx, y: o.twist.vy, th: o.twist.w },
+            scan: &self.points,
+        };
         let mb = &mut self.move_base;
         mb.update_local_costmap(&sensing);
         hook(Phase::LocalCostmap);
@@ -124,7 +131,7 @@ impl Planner for Navigator {
         let params = self.move_base.params().clone();
         let cfg = self.move_base.config().clone();
         self.move_base = MoveBase::new(cfg, &params).expect("parameters were validated before");
-        self.odom_origin = obs.pose;
+        self.odom_origin = obs.odom.origin;
         self.goal_world = world.protocol.goal;
         let g = self.to_odom(&Pose2::new(world.protocol.goal[0], world.protocol.goal[1], 0.0));
         // BARN's run.py sends the goal with identity orientation in the world frame.
@@ -144,7 +151,8 @@ impl Planner for Navigator {
     }
 
     fn local_goal_direction(&self, obs: &Observation) -> f64 {
-        let pose = self.to_odom(&obs.pose);
+        let p = obs.odom.pose;
+        let pose = [p.x, p.y, p.yaw];
         let g = self.to_odom(&Pose2::new(self.goal_world[0], self.goal_world[1], 0.0));
         local_goal_direction(self.move_base.latest_plan(), pose, [g[0], g[1]])
     }
@@ -203,7 +211,7 @@ impl Drive {
             ranges: &self.obs.scan.ranges,
             local_goal_direction: planner.local_goal_direction(&self.obs),
             time: self.obs.time,
-            velocity: self.obs.velocity,
+            velocity: Twist::new(self.obs.odom.twist.vx, self.obs.odom.twist.w),
         }
     }
 

@@ -206,3 +206,37 @@ fn switching_between_two_global_paths_is_counted() {
     let (ok, switches, plans) = count(254);
     assert!(!ok && switches > 20, "barn:254: success {ok}, {switches} switches in {plans} plans");
 }
+
+/// `--physics ideal` is the simulator every published result before the Jackal physics was
+/// measured with: it must still drive those runs to the last digit (the stuck runs of issue 22
+/// included: barn:35 run 1, barn:74 run 5).
+#[test]
+fn ideal_physics_reproduces_the_published_default_runs() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/results/default-dwa-barn-all-10runs.jsonl");
+    let text = std::fs::read_to_string(path).unwrap();
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    for (world, run) in [("barn:0", 0), ("barn:35", 1), ("barn:74", 5), ("barn:181", 3)] {
+        let line = lines.iter().find(|l| l["world"] == world && l["run"] == run).unwrap();
+        let w: appl_world::spec::WorldSpec = world.parse().unwrap();
+        let w = w.load().unwrap().remove(0);
+        let sim_cfg = SimConfig::with_physics(appl_sim::Physics::Ideal);
+        let mut sim = Sim::new(sim_cfg.clone()).unwrap();
+        let mut nav = Navigator::new(NavConfig::default(), &ParamSet::default_dwa(), &sim_cfg.laser).unwrap();
+        let seed = line["seed"].as_u64().unwrap();
+        let out = run_episode(&w, &mut sim, &mut nav, seed, "theta1", false, &mut |_| None).unwrap();
+        let r = &out.record;
+        assert_eq!(
+            (r.success, r.collided, r.time_s, nav.move_base.plans_made),
+            (
+                line["success"].as_bool().unwrap(),
+                line["collided"].as_bool().unwrap(),
+                line["time_s"].as_f64().unwrap(),
+                line["plans"].as_u64().unwrap()
+            ),
+            "{world} run {run}"
+        );
+        // serde_json parses floats to within one ulp, not exactly.
+        let stored = line["path_length_m"].as_f64().unwrap();
+        assert!((r.path_length_m - stored).abs() <= 4.0 * f64::EPSILON * stored, "{world} run {run}");
+    }
+}

@@ -2,8 +2,10 @@
 //! `step(command)` → observation + status.
 
 use crate::episode::EpisodeRecord;
-use crate::jackal::{Footprint, JackalConfig, Twist, integrate, limit};
+use crate::jackal::{Footprint, JackalConfig, Twist, limit};
 use crate::laser::{Laser, LaserConfig, Scan};
+use crate::odometry::{self, EkfConfig, EkfProfile, Gyro, OdometryModel, PlanarEkf, WheelOdometry, world_to_frame};
+use crate::skid_steer::{BodyTwist, SkidSteerConfig, Slip, integrate_body};
 use appl_world::barn::Protocol;
 use appl_world::seed::{StreamRng, label, stream};
 use appl_world::{CircleIndex, Pose2, World};
@@ -13,8 +15,10 @@ use serde::{Deserialize, Serialize};
 /// Run-to-run spread of the drive, standing in for Gazebo's physics jitter and wheel slip.
 ///
 /// The executed velocity is `v·(1 + n_v)`, `w·(1 + n_w)`, where `n_v`, `n_w` are independent
-/// Ornstein–Uhlenbeck processes with the given stationary standard deviations and correlation time.
-/// Wheel odometry (the observation's velocity) does not see this slip.
+/// Ornstein–Uhlenbeck processes with the given stationary standard deviations and correlation time;
+/// the skid-steer drive also moves its pivot by a third such process `n_x` (m). Wheel odometry
+/// (the observation's velocity) does not see this slip. No source gives these magnitudes: they
+/// are our choice (docs/design/jackal-physics.md).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ActuationNoise {
@@ -22,13 +26,53 @@ pub struct ActuationNoise {
     pub linear_rel_stddev: f64,
     /// Stationary std of the relative angular-velocity error.
     pub angular_rel_stddev: f64,
-    /// Correlation time of both processes, s.
+    /// Correlation time of the processes, s.
     pub correlation_time: f64,
+    /// Stationary std of the skid-steer pivot's offset from `SkidSteerConfig::icr_offset`, m.
+    pub icr_offset_stddev: f64,
 }
 
 impl Default for ActuationNoise {
     fn default() -> Self {
-        Self { linear_rel_stddev: 0.02, angular_rel_stddev: 0.03, correlation_time: 0.5 }
+        Self { linear_rel_stddev: 0.02, angular_rel_stddev: 0.03, correlation_time: 0.5, icr_offset_stddev: 0.01 }
+    }
+}
+
+/// How the body moves under the controller's wheel commands.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DriveModel {
+    /// An ideal unicycle: the body follows the (slipped) command exactly and never slides.
+    Unicycle,
+    /// The Jackal's four-wheel skid steering ([`crate::skid_steer`]).
+    #[default]
+    SkidSteer,
+}
+
+/// The two physics presets the command line offers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Physics {
+    /// Unicycle drive, the stack reads the true pose: the simulator of earlier versions, kept to
+    /// compare with (every result before issue 22 was measured with it).
+    Ideal,
+    /// Skid-steer drive, the stack reads robot_localization's estimate: the Jackal as it drives.
+    #[default]
+    Jackal,
+}
+
+impl Physics {
+    pub fn name(self) -> &'static str {
+        match self {
+            Physics::Ideal => "ideal",
+            Physics::Jackal => "jackal",
+        }
+    }
+}
+
+impl std::fmt::Display for Physics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -39,6 +83,11 @@ pub struct SimConfig {
     pub robot: JackalConfig,
     pub laser: LaserConfig,
     pub actuation_noise: ActuationNoise,
+    pub drive: DriveModel,
+    pub skid_steer: SkidSteerConfig,
+    /// Where the navigation stack's pose and twist come from.
+    pub odometry: OdometryModel,
+    pub ekf: EkfConfig,
     /// Physics integration step, s. Must divide `control_period` and the laser period.
     pub physics_dt: f64,
     /// Duration of one `step()`, s: the move_base controller period (20 Hz).
@@ -53,6 +102,10 @@ impl Default for SimConfig {
             robot: JackalConfig::default(),
             laser: LaserConfig::default(),
             actuation_noise: ActuationNoise::default(),
+            drive: DriveModel::SkidSteer,
+            skid_steer: SkidSteerConfig::default(),
+            odometry: OdometryModel::Ekf,
+            ekf: EkfConfig::default(),
             physics_dt: 0.005,
             control_period: 0.05,
             motion_start_distance: 0.1,
@@ -61,13 +114,44 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
-    /// The default configuration with laser and actuation noise switched off.
+    /// The default configuration with every noise source switched off (laser, slip, gyro).
     pub fn noiseless() -> Self {
+        Self::default().without_noise()
+    }
+
+    /// The configuration of a physics preset, noise on.
+    pub fn with_physics(physics: Physics) -> Self {
         let mut cfg = Self::default();
-        cfg.laser.noise_stddev = 0.0;
-        cfg.actuation_noise.linear_rel_stddev = 0.0;
-        cfg.actuation_noise.angular_rel_stddev = 0.0;
+        cfg.set_physics(physics);
         cfg
+    }
+
+    /// Switches the drive and odometry models to `physics`'s.
+    pub fn set_physics(&mut self, physics: Physics) {
+        (self.drive, self.odometry) = match physics {
+            Physics::Ideal => (DriveModel::Unicycle, OdometryModel::Truth),
+            Physics::Jackal => (DriveModel::SkidSteer, OdometryModel::Ekf),
+        };
+    }
+
+    /// The preset these models are, if they are one.
+    pub fn physics(&self) -> Option<Physics> {
+        match (self.drive, self.odometry) {
+            (DriveModel::Unicycle, OdometryModel::Truth) => Some(Physics::Ideal),
+            (DriveModel::SkidSteer, OdometryModel::Ekf) => Some(Physics::Jackal),
+            _ => None,
+        }
+    }
+
+    /// This configuration with every noise source switched off.
+    pub fn without_noise(mut self) -> Self {
+        self.laser.noise_stddev = 0.0;
+        self.actuation_noise.linear_rel_stddev = 0.0;
+        self.actuation_noise.angular_rel_stddev = 0.0;
+        self.actuation_noise.icr_offset_stddev = 0.0;
+        self.ekf.gyro_noise_stddev = 0.0;
+        self.ekf.gyro_drift_stddev = 0.0;
+        self
     }
 
     /// Checks every field; the error names the first bad one.
@@ -110,11 +194,49 @@ impl SimConfig {
         non_negative("actuation_noise.linear_rel_stddev", n.linear_rel_stddev)?;
         non_negative("actuation_noise.angular_rel_stddev", n.angular_rel_stddev)?;
         positive("actuation_noise.correlation_time", n.correlation_time)?;
+        non_negative("actuation_noise.icr_offset_stddev", n.icr_offset_stddev)?;
+        let k = &self.skid_steer;
+        positive("skid_steer.wheel_separation_multiplier", k.wheel_separation_multiplier)?;
+        positive("skid_steer.icr_expansion", k.icr_expansion)?;
+        if !k.icr_offset.is_finite() {
+            return Err(ConfigError::new("skid_steer.icr_offset", k.icr_offset, "a finite number"));
+        }
+        positive("skid_steer.traction_mu", k.traction_mu)?;
+        positive("skid_steer.max_yaw_acceleration", k.max_yaw_acceleration)?;
+        let e = &self.ekf;
+        positive("ekf.rate_hz", e.rate_hz)?;
+        for (field, v) in [
+            ("ekf.odom_twist_variance[0]", e.odom_twist_variance[0]),
+            ("ekf.odom_twist_variance[1]", e.odom_twist_variance[1]),
+            ("ekf.odom_twist_variance[2]", e.odom_twist_variance[2]),
+            ("ekf.imu_rate_variance", e.imu_rate_variance),
+            ("ekf.gyro_noise_stddev", e.gyro_noise_stddev),
+            ("ekf.gyro_drift_stddev", e.gyro_drift_stddev),
+            ("ekf.gyro_drift_frequency", e.gyro_drift_frequency),
+        ] {
+            non_negative(field, v)?;
+        }
+        const PROCESS: [&str; 8] = [
+            "ekf.process_noise[0]",
+            "ekf.process_noise[1]",
+            "ekf.process_noise[2]",
+            "ekf.process_noise[3]",
+            "ekf.process_noise[4]",
+            "ekf.process_noise[5]",
+            "ekf.process_noise[6]",
+            "ekf.process_noise[7]",
+        ];
+        for (field, v) in PROCESS.into_iter().zip(e.process_noise) {
+            non_negative(field, v)?;
+        }
         positive("physics_dt", self.physics_dt)?;
         positive("control_period", self.control_period)?;
         non_negative("motion_start_distance", self.motion_start_distance)?;
         if whole_multiple(self.control_period, self.physics_dt).is_none() {
             return Err(ConfigError::new("control_period", self.control_period, "a whole multiple of physics_dt"));
+        }
+        if whole_multiple(1.0 / e.rate_hz, self.physics_dt).is_none() {
+            return Err(ConfigError::new("ekf.rate_hz", e.rate_hz, "a period that is a whole multiple of physics_dt"));
         }
         if whole_multiple(1.0 / l.rate_hz, self.physics_dt).is_none() {
             return Err(ConfigError::new(
@@ -167,15 +289,32 @@ impl Status {
     }
 }
 
-/// What the robot's software gets to see after a step.
+/// What the robot believes about where it is: the `odom` frame and the pose and twist in it that
+/// move_base reads (`odometry/filtered`, or the truth with [`OdometryModel::Truth`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Odometry {
+    /// The `odom` frame's pose in the world: where the estimate started, with its axes.
+    pub origin: Pose2,
+    /// `base_link` in `odom`.
+    pub pose: Pose2,
+    /// Body-frame velocity.
+    pub twist: BodyTwist,
+    /// The laser in `odom` when the latest scan was taken (the transform tf gives for its stamp).
+    pub laser_pose: Pose2,
+}
+
+/// What the simulator shows after a step: the truth (for metrics and drawing) and what the
+/// robot's software gets to see (the scan and [`Odometry`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Observation {
     /// Simulated time since `reset`, s.
     pub time: f64,
-    /// Pose of `base_link` in the world frame (ground truth, as BARN's odometry frame).
+    /// Pose of `base_link` in the world frame (ground truth).
     pub pose: Pose2,
     /// Velocity as wheel odometry reports it (the controller's tracked velocity).
     pub velocity: Twist,
+    /// The robot's own estimate, which the navigation stack reads.
+    pub odom: Odometry,
     /// The most recent laser scan.
     pub scan: Scan,
 }
@@ -194,6 +333,7 @@ pub struct Sim {
     footprint: Footprint,
     substeps_per_step: u64,
     substeps_per_scan: u64,
+    substeps_per_odometry: u64,
     // Episode state (set by `reset`).
     world_name: String,
     index: CircleIndex,
@@ -205,9 +345,12 @@ pub struct Sim {
     velocity: Twist,
     command: Twist,
     command_substep: u64,
-    slip: [f64; 2],
+    slip: [f64; 3],
+    /// The skid-steer body's own velocity (the unicycle's is the slipped command).
+    body: BodyTwist,
     drive_rng: StreamRng,
     laser_rng: StreamRng,
+    robot_belief: Belief,
     motion_start_substep: Option<u64>,
     odometer: f64,
     status: Status,
@@ -225,6 +368,7 @@ impl Sim {
             footprint: cfg.robot.footprint(),
             substeps_per_step,
             substeps_per_scan,
+            substeps_per_odometry: whole_multiple(1.0 / cfg.ekf.rate_hz, cfg.physics_dt).expect("validated"),
             world_name: String::new(),
             index: CircleIndex::new(&[], 1.0),
             protocol: Protocol::default(),
@@ -235,9 +379,11 @@ impl Sim {
             velocity: Twist::ZERO,
             command: Twist::ZERO,
             command_substep: 0,
-            slip: [0.0; 2],
+            slip: [0.0; 3],
+            body: BodyTwist::ZERO,
             drive_rng: stream(0, &[]),
             laser_rng: stream(0, &[]),
+            robot_belief: Belief::new(&cfg),
             motion_start_substep: None,
             odometer: 0.0,
             status: Status::Running,
@@ -288,13 +434,25 @@ impl Sim {
         let n = &self.cfg.actuation_noise;
         let (z0, z1): (f64, f64) =
             (StandardNormal.sample(&mut self.drive_rng), StandardNormal.sample(&mut self.drive_rng));
-        self.slip = [n.linear_rel_stddev * z0, n.angular_rel_stddev * z1];
+        self.slip = [n.linear_rel_stddev * z0, n.angular_rel_stddev * z1, 0.0];
+        if self.cfg.drive == DriveModel::SkidSteer {
+            let z2: f64 = StandardNormal.sample(&mut self.drive_rng);
+            self.slip[2] = n.icr_offset_stddev * z2;
+        }
+        self.body = BodyTwist::ZERO;
         self.motion_start_substep = None;
         self.odometer = 0.0;
         self.status =
             if self.footprint.collides(&self.pose, &self.index) { Status::Collision } else { Status::Running };
+        self.robot_belief = Belief::new(&self.cfg);
+        self.robot_belief.start(&self.cfg, self.pose, seed);
         self.take_scan(self.pose);
         self.observation()
+    }
+
+    /// What the robot believes now (the observation's `odom`).
+    pub fn odometry(&self) -> Odometry {
+        self.robot_belief.published(&self.cfg, self.pose, self.velocity, &self.scan)
     }
 
     fn take_scan(&mut self, robot_pose: Pose2) {
@@ -304,7 +462,13 @@ impl Sim {
 
     /// The current observation.
     pub fn observation(&self) -> Observation {
-        Observation { time: self.time(), pose: self.pose, velocity: self.velocity, scan: self.scan.clone() }
+        Observation {
+            time: self.time(),
+            pose: self.pose,
+            velocity: self.velocity,
+            odom: self.odometry(),
+            scan: self.scan.clone(),
+        }
     }
 
     /// Advances one control period. `command` is what was published on `cmd_vel` this period
@@ -337,19 +501,37 @@ impl Sim {
                 (StandardNormal.sample(&mut self.drive_rng), StandardNormal.sample(&mut self.drive_rng));
             self.slip[0] = decay * self.slip[0] + noise.linear_rel_stddev * innovation * z0;
             self.slip[1] = decay * self.slip[1] + noise.angular_rel_stddev * innovation * z1;
-            let executed = Twist::new(self.velocity.v * (1.0 + self.slip[0]), self.velocity.w * (1.0 + self.slip[1]));
-            let next = integrate(&self.pose, executed, dt);
+            let motion = match self.cfg.drive {
+                DriveModel::Unicycle => BodyTwist {
+                    vx: self.velocity.v * (1.0 + self.slip[0]),
+                    vy: 0.0,
+                    w: self.velocity.w * (1.0 + self.slip[1]),
+                },
+                DriveModel::SkidSteer => {
+                    let z2: f64 = StandardNormal.sample(&mut self.drive_rng);
+                    self.slip[2] = decay * self.slip[2] + noise.icr_offset_stddev * innovation * z2;
+                    let slip = Slip { linear: self.slip[0], angular: self.slip[1], icr_offset: self.slip[2] };
+                    self.body = self.cfg.skid_steer.track(self.body, self.velocity.v, self.velocity.w, slip, dt);
+                    self.body
+                }
+            };
+            let next = integrate_body(&self.pose, motion, dt);
             let next = if self.footprint.collides(&next, &self.index) {
                 self.status = Status::Collision;
-                self.first_contact(executed, dt)
+                self.first_contact(motion, dt)
             } else {
                 next
             };
             self.odometer += (next.x - self.pose.x).hypot(next.y - self.pose.y);
             self.pose = next;
             self.substep += 1;
+            self.robot_belief.substep(&self.cfg, self.velocity, motion.w, dt);
+            if self.substep.is_multiple_of(self.substeps_per_odometry) {
+                self.robot_belief.cycle(&self.cfg, self.pose);
+            }
             if self.substep.is_multiple_of(self.substeps_per_scan) {
                 scan_pose = Some(self.pose);
+                self.robot_belief.scan_taken(&self.cfg);
             }
             if self.status.is_done() {
                 break;
@@ -370,17 +552,17 @@ impl Sim {
 
     /// The pose of first contact within one physics step from the current pose (bisection on the
     /// fraction of the step, 1e-4 of `dt` precision).
-    fn first_contact(&self, executed: Twist, dt: f64) -> Pose2 {
+    fn first_contact(&self, motion: BodyTwist, dt: f64) -> Pose2 {
         let (mut lo, mut hi) = (0.0, 1.0);
         for _ in 0..14 {
             let mid = 0.5 * (lo + hi);
-            if self.footprint.collides(&integrate(&self.pose, executed, mid * dt), &self.index) {
+            if self.footprint.collides(&integrate_body(&self.pose, motion, mid * dt), &self.index) {
                 hi = mid;
             } else {
                 lo = mid;
             }
         }
-        integrate(&self.pose, executed, hi * dt)
+        integrate_body(&self.pose, motion, hi * dt)
     }
 
     fn update_protocol_status(&mut self) {
@@ -408,5 +590,121 @@ impl Sim {
     /// The episode so far in BARN's terms.
     pub fn record(&self) -> EpisodeRecord {
         EpisodeRecord::new(&self.world_name, self.seed, self.status, self.elapsed(), self.odometer, self.optimal_time)
+    }
+}
+
+/// The robot's side of the simulation: wheel odometry, the gyro and the EKF, advanced with the
+/// physics and read only through [`Odometry`]. With [`OdometryModel::Truth`] it holds nothing
+/// but the start pose and the truth is published in its frame.
+#[derive(Clone, Debug)]
+struct Belief {
+    origin: Pose2,
+    wheels: WheelOdometry,
+    /// Rim distances rolled since the last odometry cycle (left, right), m.
+    rims: [f64; 2],
+    /// The controller's velocity over the last two substeps: its odometry reports their mean
+    /// (the rolling window of 10 one-millisecond cycles in Gazebo is two of our 5 ms substeps).
+    window: [Twist; 2],
+    /// The body's true yaw rate for the gyro.
+    true_rate: f64,
+    gyro: Gyro,
+    ekf: PlanarEkf,
+    imu_rng: StreamRng,
+    /// The laser's pose in `odom` at the latest scan.
+    laser_pose: Pose2,
+}
+
+impl Belief {
+    fn new(cfg: &SimConfig) -> Self {
+        Self {
+            origin: Pose2::new(0.0, 0.0, 0.0),
+            wheels: WheelOdometry::new(cfg.skid_steer.wheel_separation_multiplier * cfg.robot.track),
+            rims: [0.0; 2],
+            window: [Twist::ZERO; 2],
+            true_rate: 0.0,
+            gyro: Gyro::default(),
+            ekf: PlanarEkf::new(cfg.ekf.process_noise),
+            imu_rng: stream(0, &[]),
+            laser_pose: Pose2::new(0.0, 0.0, 0.0),
+        }
+    }
+
+    fn start(&mut self, cfg: &SimConfig, pose: Pose2, seed: u64) {
+        self.origin = match (cfg.odometry, cfg.ekf.profile) {
+            // The IMU's absolute yaw is the world's: odom keeps the world's axes.
+            (OdometryModel::Ekf, EkfProfile::Melodic) => Pose2::new(pose.x, pose.y, 0.0),
+            _ => pose,
+        };
+        if cfg.odometry == OdometryModel::Ekf {
+            self.imu_rng = stream(seed, &[label("sim.imu")]);
+            self.cycle(cfg, pose);
+            self.scan_taken(cfg);
+        }
+    }
+
+    /// One physics substep: the rims roll with the controller's velocity (the wheels track it
+    /// exactly, as Gazebo's velocity joints with unbounded torque do).
+    fn substep(&mut self, cfg: &SimConfig, wheel: Twist, true_rate: f64, dt: f64) {
+        if cfg.odometry == OdometryModel::Truth {
+            return;
+        }
+        let half = 0.5 * wheel.w * cfg.skid_steer.wheel_separation_multiplier * cfg.robot.track;
+        self.rims[0] += (wheel.v - half) * dt;
+        self.rims[1] += (wheel.v + half) * dt;
+        self.window = [self.window[1], wheel];
+        self.true_rate = true_rate;
+    }
+
+    /// One 50 Hz cycle: the wheel odometry and IMU messages, each fused as robot_localization
+    /// does (predict to the stamp, correct).
+    fn cycle(&mut self, cfg: &SimConfig, truth: Pose2) {
+        if cfg.odometry == OdometryModel::Truth {
+            return;
+        }
+        let e = &cfg.ekf;
+        let period = 1.0 / e.rate_hz;
+        self.wheels.advance(self.rims[0], self.rims[1]);
+        self.rims = [0.0; 2];
+        let v = 0.5 * (self.window[0].v + self.window[1].v);
+        let w = 0.5 * (self.window[0].w + self.window[1].w);
+        self.ekf.predict(period);
+        self.ekf.correct([odometry::VX, odometry::VY, odometry::VYAW], [v, 0.0, w], e.odom_twist_variance);
+        let (z0, z1): (f64, f64) = (StandardNormal.sample(&mut self.imu_rng), StandardNormal.sample(&mut self.imu_rng));
+        let rate = self.gyro.read(e, self.true_rate, period, z0, z1);
+        match e.profile {
+            // hector's yaw model is never configured on the Jackal: the true yaw, variance 0.
+            EkfProfile::Melodic => self.ekf.correct(
+                [odometry::YAW, odometry::VYAW],
+                [world_to_frame(&self.origin, &truth).yaw, rate],
+                [0.0, e.imu_rate_variance],
+            ),
+            EkfProfile::Noetic => self.ekf.correct([odometry::VYAW], [rate], [e.imu_rate_variance]),
+        }
+    }
+
+    fn scan_taken(&mut self, cfg: &SimConfig) {
+        if cfg.odometry == OdometryModel::Ekf {
+            self.laser_pose = self.ekf.pose().compose(&cfg.laser.mount);
+        }
+    }
+
+    fn published(&self, cfg: &SimConfig, truth: Pose2, wheel: Twist, scan: &Scan) -> Odometry {
+        match cfg.odometry {
+            OdometryModel::Truth => Odometry {
+                origin: self.origin,
+                pose: world_to_frame(&self.origin, &truth),
+                twist: BodyTwist { vx: wheel.v, vy: 0.0, w: wheel.w },
+                laser_pose: world_to_frame(&self.origin, &scan.laser_pose),
+            },
+            OdometryModel::Ekf => {
+                let s = self.ekf.state();
+                Odometry {
+                    origin: self.origin,
+                    pose: self.ekf.pose(),
+                    twist: BodyTwist { vx: s[odometry::VX], vy: s[odometry::VY], w: s[odometry::VYAW] },
+                    laser_pose: self.laser_pose,
+                }
+            }
+        }
     }
 }

@@ -10,7 +10,7 @@
 //! constant in the product (σ 0.001 → 0.0015, 2 % → 3 %, 0.5 s → 0.7 s) fails the matching test
 //! by a wide margin.
 
-use appl_sim::{LaserConfig, Sim, SimConfig, Twist};
+use appl_sim::{LaserConfig, Physics, Sim, SimConfig, Twist};
 use appl_world::geometry::wrap_angle;
 use appl_world::{Grid, Pose2, World};
 use std::sync::OnceLock;
@@ -141,8 +141,10 @@ fn slip_record() -> &'static SlipRecord {
     static RECORD: OnceLock<SlipRecord> = OnceLock::new();
     RECORD.get_or_init(|| {
         // One physics step per `step()`, so consecutive observed poses give each step's executed
-        // velocity exactly; one beam, as the scan plays no part here.
-        let defaults = SimConfig::default();
+        // velocity exactly; one beam, as the scan plays no part here. The unicycle drive applies
+        // the slip to the command directly (the skid-steer body also lags it by traction, which
+        // tests/physics.rs covers).
+        let defaults = SimConfig::with_physics(Physics::Ideal);
         let cfg = SimConfig {
             control_period: defaults.physics_dt,
             laser: LaserConfig { beams: 1, ..LaserConfig::default() },

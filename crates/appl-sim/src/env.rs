@@ -450,6 +450,24 @@ impl Sim {
         self.observation()
     }
 
+    /// The `diff_drive_controller`'s own odometry pose (wheels only; robot_localization fuses its
+    /// twist, not this pose). Always at the origin with [`OdometryModel::Truth`].
+    pub fn wheel_odometry(&self) -> Pose2 {
+        self.robot_belief.wheels.pose
+    }
+
+    /// The body's true velocity in its own frame.
+    pub fn body_twist(&self) -> BodyTwist {
+        match self.cfg.drive {
+            DriveModel::SkidSteer => self.body,
+            DriveModel::Unicycle => BodyTwist {
+                vx: self.velocity.v * (1.0 + self.slip[0]),
+                vy: 0.0,
+                w: self.velocity.w * (1.0 + self.slip[1]),
+            },
+        }
+    }
+
     /// What the robot believes now (the observation's `odom`).
     pub fn odometry(&self) -> Odometry {
         self.robot_belief.published(&self.cfg, self.pose, self.velocity, &self.scan)

@@ -29,4 +29,4 @@ pub mod follow;
 pub mod trace;
 
 pub use follow::{FollowConfig, PathFollower};
-pub use trace::{Trace, TraceSample};
+pub use trace::{FailureKind, Trace, TraceSample};

@@ -191,11 +191,12 @@ fn the_chosen_rollout_never_touches_lethal_cost() {
 
 #[test]
 fn switching_between_two_global_paths_is_counted() {
-    // Noiseless barn:254: Default DWA times out with navfn flipping between the two sides of an
-    // obstacle ahead (70 switches); barn:251 is driven straight through without one.
+    // Noiseless barn:254 with the ideal physics: Default DWA times out with navfn flipping between
+    // the two sides of an obstacle ahead (70 switches); barn:251 is driven straight through
+    // without one. (With the Jackal physics the same drive of barn:254 gets through after 17.)
     let count = |i: usize| {
         let w = World::barn(i).unwrap();
-        let sim_cfg = SimConfig::noiseless();
+        let sim_cfg = SimConfig::with_physics(appl_sim::Physics::Ideal).without_noise();
         let mut sim = Sim::new(sim_cfg.clone()).unwrap();
         let mut nav = Navigator::new(NavConfig::default(), &ParamSet::default_dwa(), &sim_cfg.laser).unwrap();
         let out = run_episode(&w, &mut sim, &mut nav, 0, "theta1", false, &mut |_| None).unwrap();

@@ -75,6 +75,9 @@ pub struct ModelCard {
     /// The navigation tier the model was trained in (cards from before the fast tier existed
     /// were trained in the faithful one, and read as such).
     pub tier: appl_nav::move_base::Tier,
+    /// The simulator's physics the model was trained in (cards from before the Jackal physics
+    /// existed were trained with the ideal one, and read as such).
+    pub physics: appl_sim::Physics,
     pub progress: Progress,
     /// Wall time spent training so far, s (informational).
     pub wall_s: f64,
@@ -100,12 +103,18 @@ struct RawCard {
     worlds: String,
     #[serde(default)]
     tier: appl_nav::move_base::Tier,
+    #[serde(default = "ideal_physics")]
+    physics: appl_sim::Physics,
     progress: Progress,
     wall_s: f64,
     code_version: String,
     weights: String,
     weights_bytes: u64,
     weights_fnv1a: String,
+}
+
+fn ideal_physics() -> appl_sim::Physics {
+    appl_sim::Physics::Ideal
 }
 
 impl TryFrom<RawCard> for ModelCard {
@@ -131,6 +140,7 @@ impl TryFrom<RawCard> for ModelCard {
             budget: r.budget,
             worlds: r.worlds,
             tier: r.tier,
+            physics: r.physics,
             progress: r.progress,
             wall_s: r.wall_s,
             code_version: r.code_version,
@@ -279,6 +289,11 @@ pub fn load(path: &Path) -> Result<Loaded, CheckpointError> {
         return Err(mismatch(format!("format `{}`, this build reads `{FORMAT}`", card.format)));
     }
     card.hyper.validate().map_err(|m| mismatch(format!("hyper: {m}")))?;
+    if let MethodHyper::Apple(h) = &card.hyper
+        && !h.scale.is_resolved()
+    {
+        return Err(mismatch("hyper.scale: quantile bins without their fitted edges".into()));
+    }
     if let MethodHyper::Apple(h) = &card.hyper
         && h.method != card.method
     {

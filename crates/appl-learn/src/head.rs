@@ -18,6 +18,9 @@ pub struct Head {
 
 impl Head {
     pub fn new(levels: Levels, scale: FeedbackScale) -> Result<Head> {
+        if levels.count().is_some() && !scale.is_resolved() {
+            candle_core::bail!("scale.scheme is quantile but its edges are not fitted yet (Hyper::resolve_bins)");
+        }
         let centre_values: Vec<f32> = match levels.count() {
             Some(l) => (0..l).map(|i| scale.level_value(i, l)).collect(),
             None => Vec::new(),

@@ -32,7 +32,8 @@ pub struct Hyper {
     pub method: Method,
     /// Feedback resolution: L levels (cross-entropy) or `inf` (MSE).
     pub levels: Levels,
-    /// The range the levels divide (m/s).
+    /// How the levels divide feedback values (m/s): the bin scheme and, once resolved for the
+    /// run ([`Hyper::resolve_bins`]), its edges.
     pub scale: FeedbackScale,
     pub normalization: Normalization,
     pub oracle: OracleConfig,
@@ -87,7 +88,7 @@ impl Hyper {
 
     /// Checks every field; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
-        self.scale.validate()?;
+        self.scale.validate(self.levels)?;
         self.normalization.validate()?;
         self.oracle.validate()?;
         if self.hidden.is_empty() || self.hidden.iter().any(|&h| h == 0 || h > 65536) {
@@ -136,7 +137,29 @@ impl Hyper {
     }
 
     pub fn head(&self) -> candle_core::Result<Head> {
-        Head::new(self.levels, self.scale)
+        Head::new(self.levels, self.scale.clone())
+    }
+
+    /// The largest max_vel_x this method can choose, m/s (the `equal-top` scheme's v_top): the
+    /// library's largest for discrete APPLE, the box's upper bound for continuous APPLE.
+    pub fn top_speed(&self, library: &[ParamSet]) -> f32 {
+        let i = appl_nav::params::index_of("max_vel_x").expect("max_vel_x is a parameter");
+        match self.method {
+            Method::Discrete => library.iter().map(|s| s.values[i]).fold(f64::NEG_INFINITY, f64::max) as f32,
+            _ => appl_nav::params::PARAMS[i].max as f32,
+        }
+    }
+
+    /// These hyperparameters with the bin scheme resolved for a run with `library`
+    /// ([`FeedbackScale::resolved`]): `sample` is called only when quantile bins need fitting
+    /// (pass [`bin_sample`] over the training worlds).
+    pub fn resolve_bins(
+        &self,
+        library: &[ParamSet],
+        sample: impl FnOnce() -> Result<Vec<f32>, TrainError>,
+    ) -> Result<Hyper, TrainError> {
+        let scale = self.scale.resolved(self.levels, self.top_speed(library), sample)?;
+        Ok(Hyper { scale, ..self.clone() })
     }
 
     pub fn rates(&self) -> ContinuousRates {
@@ -297,6 +320,87 @@ impl Collector {
     }
 }
 
+/// The sets quantile bins are fitted over: Default (θ1) and every library set, each once.
+pub fn bin_sets(library: &[ParamSet]) -> Vec<ParamSet> {
+    let mut sets = vec![ParamSet::default_dwa()];
+    for s in library {
+        if !sets.iter().any(|t| t.values == s.values) {
+            sets.push(s.clone());
+        }
+    }
+    sets
+}
+
+/// The oracle's values e = v·cos(g) (noiseless, read as each period ends) that quantile bins
+/// are fitted to: each of [`bin_sets`] drives `periods_per_set` parameter periods of training
+/// episodes in `worlds` (one episode after another, the world of each drawn from the seed),
+/// collected in set order. A function of the seed: each set has its own streams, so the thread
+/// count does not matter.
+pub fn bin_sample(
+    library: &[ParamSet],
+    worlds: &[World],
+    sim_config: &SimConfig,
+    nav_config: &NavConfig,
+    periods_per_set: usize,
+    seed: u64,
+    threads: usize,
+) -> Result<Vec<f32>, TrainError> {
+    if worlds.is_empty() {
+        return Err(TrainError::Config("quantile bins: no training worlds to fit them on".into()));
+    }
+    let sets = bin_sets(library);
+    let drive_set = |k: usize| -> Result<Vec<f32>, TrainError> {
+        let stream_seed = derive(seed, &[label("bins"), k as u64]);
+        let config = TrainError::Config;
+        let mut sim = Sim::new(sim_config.clone()).map_err(|e| config(e.to_string()))?;
+        let mut nav =
+            Navigator::new(nav_config.clone(), &sets[k], &sim_config.laser).map_err(|e| config(e.to_string()))?;
+        let mut values = Vec::with_capacity(periods_per_set);
+        let mut episode = 0u64;
+        while values.len() < periods_per_set {
+            let seed = derive(stream_seed, &[label("episode"), episode]);
+            let world = &worlds[(seed % worlds.len() as u64) as usize];
+            let mut drive = Drive::start(world, &mut sim, &mut nav, seed, "bins", false);
+            appl_nav::navigator::Planner::set_params(&mut nav, &sets[k]).map_err(|e| config(e.to_string()))?;
+            loop {
+                let done = drive.run_period(&mut sim, &mut nav);
+                let end = drive.observation(&nav);
+                values.push(Oracle::<Xoshiro256PlusPlus>::value(&Moment {
+                    episode,
+                    time: end.time,
+                    velocity: end.velocity.v,
+                    local_goal_direction: end.local_goal_direction,
+                }));
+                if done || values.len() >= periods_per_set {
+                    break;
+                }
+            }
+            episode += 1;
+        }
+        Ok(values)
+    };
+    let (n, threads) = (sets.len(), threads.clamp(1, sets.len()));
+    let mut per_set: Vec<Option<Result<Vec<f32>, TrainError>>> = (0..n).map(|_| None).collect();
+    std::thread::scope(|s| {
+        let jobs: Vec<_> = (0..threads)
+            .map(|t| {
+                let drive_set = &drive_set;
+                s.spawn(move || (t..n).step_by(threads).map(|k| (k, drive_set(k))).collect::<Vec<_>>())
+            })
+            .collect();
+        for j in jobs {
+            for (k, r) in j.join().expect("bin sample thread") {
+                per_set[k] = Some(r);
+            }
+        }
+    });
+    let mut values = Vec::with_capacity(n * periods_per_set);
+    for r in per_set {
+        values.extend(r.expect("every set driven")?);
+    }
+    Ok(values)
+}
+
 /// Why training stopped early.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
@@ -304,6 +408,12 @@ pub enum TrainError {
     Config(String),
     #[error("network: {0}")]
     Network(#[from] candle_core::Error),
+}
+
+impl From<String> for TrainError {
+    fn from(message: String) -> TrainError {
+        TrainError::Config(message)
+    }
 }
 
 /// Receives each round's statistics (and may save the learner); `Break` stops training.
@@ -327,6 +437,11 @@ pub fn train(
 ) -> Result<Progress, TrainError> {
     let h = &spec.hyper;
     h.validate().map_err(TrainError::Config)?;
+    if !h.scale.is_resolved() {
+        return Err(TrainError::Config(
+            "scale.scheme is quantile but its edges are not fitted yet (Hyper::resolve_bins)".into(),
+        ));
+    }
     if spec.library.is_empty() {
         return Err(TrainError::Config("the parameter library is empty".into()));
     }

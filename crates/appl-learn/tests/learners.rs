@@ -60,7 +60,7 @@ fn discrete_policy_finds_the_best_set_of_a_contextual_bandit() {
     // and feedback comes as 3 levels of a noisy value, as the oracle's would.
     let mut r = rng(2);
     let scale = FeedbackScale::default();
-    let head = Head::new(Levels::Discrete(3), scale).unwrap();
+    let head = Head::new(Levels::Discrete(3), scale.clone()).unwrap();
     let mut f = DiscreteApple::new(4, head, &[128, 128], 1e-3, &mut r).unwrap();
     let mean = |x: &[f32], k: usize| -> f32 {
         let left = x[OBS_DIM - 1] < 0.0;

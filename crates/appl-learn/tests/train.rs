@@ -1,10 +1,10 @@
 //! Online training end to end on real BARN worlds (tiny budgets), determinism, and checkpoints.
 
 use appl_learn::checkpoint::{self, CheckpointError, MethodHyper, Model, ModelCard, current_ranges};
-use appl_learn::feedback::Levels;
+use appl_learn::feedback::{BinScheme, FeedbackScale, Levels};
 use appl_learn::observation::OBS_DIM;
 use appl_learn::policy::{Explore, Learner, Method};
-use appl_learn::train::{Hyper, Progress, RoundStats, TrainSpec, train};
+use appl_learn::train::{Hyper, Progress, RoundStats, TrainError, TrainSpec, bin_sample, bin_sets, train};
 use appl_nav::move_base::NavConfig;
 use appl_nav::params::ParamSet;
 use appl_sim::SimConfig;
@@ -77,6 +77,7 @@ fn card(spec: &TrainSpec, progress: Progress) -> ModelCard {
         budget: spec.budget,
         worlds: "barn:0,barn:7".into(),
         tier: spec.nav.tier,
+        physics: spec.sim.physics().expect("a preset"),
         progress,
         wall_s: 0.0,
         code_version: "test".into(),
@@ -222,4 +223,117 @@ fn the_updates_due_for_the_last_rounds_samples_are_made() {
         assert!(rounds.len() >= 3, "{} rounds", rounds.len());
         assert_updates_as_due(&s, &Progress::default(), &rounds, &end);
     }
+}
+
+// Feedback bin schemes as data (issue 20, item 2).
+
+#[test]
+fn equal_top_bins_span_the_fastest_max_vel_x_of_the_library_or_the_box() {
+    let top = |method, levels, library: &[ParamSet]| {
+        let mut h = Hyper::paper(method, levels);
+        h.scale.scheme = BinScheme::EqualTop;
+        h.resolve_bins(library, || -> Result<Vec<f32>, TrainError> { panic!("equal-top drives nothing") })
+            .unwrap()
+            .scale
+    };
+    let library = ParamSet::library_all();
+    // Discrete APPLE: the library's fastest set, θ4 (open_space, max_vel_x 1.91).
+    let d = top(Method::Discrete, Levels::Discrete(3), &library);
+    assert_eq!((d.scheme, d.min, d.max), (BinScheme::EqualTop, 0.0, 1.91));
+    let expected = [0.0, 1.91 / 3.0, 2.0 * 1.91 / 3.0, 1.91];
+    assert_eq!(d.edges.len(), 4);
+    assert!(d.edges.iter().zip(expected).all(|(a, b)| (a - b).abs() < 1e-6), "{:?}", d.edges);
+    // θ4's top speed is now the top level; over [0, 2] 1.3 m/s was the middle one.
+    assert_eq!((d.level_of(1.3, 3), d.level_of(1.2, 3), d.level_of(1.91, 3)), (2, 1, 2));
+    assert_eq!(FeedbackScale::default().level_of(1.3, 3), 1);
+    assert!((d.level_value(0, 3) - 1.91 / 6.0).abs() < 1e-6);
+    // Continuous APPLE: the box's upper bound, 2 m/s (the same bins as `equal`).
+    let c = top(Method::Continuous, Levels::Discrete(5), &library);
+    assert_eq!((c.min, c.max), (0.0, 2.0));
+    assert_eq!(c.edges, FeedbackScale::default().bin_edges(5));
+    // A library of its own: its own top speed.
+    let slow: Vec<ParamSet> = ["max_vel_x=0.8", "max_vel_x=0.5"].iter().map(|t| ParamSet::parse(t).unwrap()).collect();
+    assert_eq!(top(Method::Discrete, Levels::Discrete(2), &slow).max, 0.8);
+    // Continuous feedback is not binned: nothing to resolve.
+    assert!(top(Method::Continuous, Levels::Continuous, &library).edges.is_empty());
+}
+
+#[test]
+fn quantile_bins_are_fitted_once_on_default_and_library_driving_and_saved_in_the_card() {
+    let worlds = vec![World::barn(0).unwrap(), World::barn(7).unwrap()];
+    let library = ParamSet::library_all();
+    assert_eq!(bin_sets(&library).len(), 7, "θ1 is Default: driven once");
+    let sample = |seed, threads| {
+        bin_sample(&library, &worlds, &SimConfig::default(), &NavConfig::default(), 6, seed, threads).unwrap()
+    };
+    let values = sample(1, 1);
+    assert_eq!(values.len(), 7 * 6);
+    assert_eq!(values, sample(1, 2), "a function of the seed, not the thread count");
+    assert_ne!(values, sample(2, 2));
+
+    let mut s = spec(Method::Discrete, Levels::Discrete(3), 30, 4);
+    s.hyper.scale.scheme = BinScheme::Quantile;
+    // Not fitted: training refuses rather than binning by another scheme.
+    let mut unfitted = s.hyper.learner(7, 4).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(unfitted.contains("not fitted"), "{unfitted}");
+    let h = s.hyper.clone();
+    unfitted = h.resolve_bins(&library, || Err("no worlds".to_string().into())).err().unwrap().to_string();
+    assert!(unfitted.contains("no worlds"), "{unfitted}");
+    s.hyper = h.resolve_bins(&library, || Ok(values.clone())).unwrap();
+    let scale = s.hyper.scale.clone();
+    let mut counts = [0usize; 3];
+    for &v in &values {
+        counts[scale.level_of(v, 3)] += 1;
+    }
+    assert_eq!(counts, [14, 14, 14], "equal shares of the fitted values: {:?}", scale.edges);
+    let (learner, progress, rounds) = run(&s);
+    let per_level: u64 = rounds.iter().map(|r| r.level_counts.iter().sum::<u64>()).sum();
+    assert_eq!(per_level, progress.feedback, "every sample counted in one level");
+
+    // The card keeps the scheme, edges and level values; loading reuses them.
+    let dir = std::env::temp_dir().join(format!("appl-bins-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    checkpoint::save(&dir.join("model.json"), &card(&s, progress.clone()), learner.vars()).unwrap();
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("model.json")).unwrap()).unwrap();
+    assert_eq!(json["hyper"]["scale"]["scheme"], "quantile");
+    assert_eq!(json["hyper"]["scale"]["edges"].as_array().unwrap().len(), 4);
+    let loaded = checkpoint::load(&dir).unwrap();
+    assert_eq!(loaded.card.hyper.apple().unwrap().scale, scale);
+    let x = probe();
+    let mut r = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(0);
+    assert_eq!(
+        learner.policy().unwrap().act(&x, Explore::None, &mut r.clone()).unwrap(),
+        loaded.policy.act(&x, Explore::None, &mut r).unwrap()
+    );
+    // A card whose quantile edges went missing is refused.
+    let mut broken = json.clone();
+    broken["hyper"]["scale"]["edges"] = serde_json::json!([]);
+    broken["hyper"]["scale"]["values"] = serde_json::json!([]);
+    std::fs::write(dir.join("model.json"), serde_json::to_vec(&broken).unwrap()).unwrap();
+    let e = checkpoint::load(&dir).err().unwrap().to_string();
+    assert!(e.contains("quantile") && e.contains("model.json"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_card_from_before_bin_schemes_reads_as_equal_bins_over_0_to_2() {
+    let dir = std::env::temp_dir().join(format!("appl-old-card-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut s = spec(Method::Discrete, Levels::Discrete(3), 20, 2);
+    s.hyper = s.hyper.resolve_bins(&s.library, || -> Result<Vec<f32>, TrainError> { unreachable!() }).unwrap();
+    assert_eq!(s.hyper.scale.edges, vec![0.0, 2.0 / 3.0, 4.0 / 3.0, 2.0], "the equal edges, recorded");
+    let (learner, progress, _) = run(&s);
+    checkpoint::save(&dir.join("model.json"), &card(&s, progress), learner.vars()).unwrap();
+    let mut json: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("model.json")).unwrap()).unwrap();
+    json["hyper"]["scale"] = serde_json::json!({"min": 0.0, "max": 2.0});
+    std::fs::write(dir.join("model.json"), serde_json::to_vec(&json).unwrap()).unwrap();
+    let loaded = checkpoint::load(&dir).unwrap();
+    assert_eq!(loaded.card.hyper.apple().unwrap().scale, FeedbackScale::default());
+    let x = probe();
+    let mut r = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(0);
+    assert_eq!(
+        learner.policy().unwrap().act(&x, Explore::None, &mut r.clone()).unwrap(),
+        loaded.policy.act(&x, Explore::None, &mut r).unwrap()
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -167,7 +167,7 @@ pub fn read(dir: &Path) -> Result<Recovered, LogError> {
     }
     let sets = (header.method == Method::Discrete).then_some(header.library.len());
     let mut samples = Vec::new();
-    let scale = header.scale;
+    let scale = &header.scale;
     for_each_sample(text, sets, |e| scale.level_of(e, 2) as u16, |s| samples.push(s))
         .map_err(|e| line_err(e.line, e.message))?;
     if dropped_tail > 0 {

@@ -80,6 +80,7 @@ async fn start_server(dir: &Path, speed: f64) -> String {
         budget: 0,
         worlds: "barn:266".into(),
         tier: appl_nav::move_base::Tier::Faithful,
+        physics: appl_sim::Physics::Jackal,
         progress: Progress::default(),
         wall_s: 0.0,
         code_version: "test".into(),

@@ -3,7 +3,7 @@
 
 use crate::curve::{column, smooth};
 use crate::files::write_atomic;
-use crate::train::{Saver, TrainArgs, budget, new_card, progress_bar, same_tier, thread_count};
+use crate::train::{Saver, TrainArgs, budget, new_card, progress_bar, same_physics, same_tier, thread_count};
 use anyhow::{Context, Result, bail};
 use appl_learn::appli_train::{AppliEpoch, AppliHyper, collect_contexts, fit_classifier};
 use appl_learn::applr::{ApplrHyper, ApplrRound, ApplrSpec, train_applr as applr_loop};
@@ -250,6 +250,7 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
             bail!("--resume: {} holds {} ({}), not applr", card_file.display(), loaded.card.name, loaded.card.method);
         };
         same_tier(&loaded.card, nav.tier)?;
+        same_physics(&loaded.card, args.stack.physics)?;
         let p = loaded.card.progress.clone();
         (agent, loaded.card, p)
     } else {

@@ -32,12 +32,18 @@ pub struct BenchArgs {
     /// JSON object per line).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "faithful")]
     pub tier: Vec<crate::commands::TierArg>,
+    /// The simulator's physics for every measurement (the simulator alone is also timed with
+    /// `ideal`, in the same sitting, for the ratio).
+    #[arg(long, value_enum, default_value = "jackal")]
+    pub physics: crate::commands::PhysicsArg,
 }
 
 #[derive(serde::Serialize)]
 struct Report {
     /// The navigation tier of the whole-stack and training figures.
     tier: &'static str,
+    /// The simulator's physics (`jackal` or `ideal`).
+    physics: &'static str,
     worlds: usize,
     /// Mean cost of one noiseless 720-beam scan at poses along each world's BARN path, µs.
     scan_us: Option<f64>,
@@ -46,6 +52,8 @@ struct Report {
     /// one scan), µs, over whole path-follower episodes with default noise.
     sim_step_us: Option<f64>,
     sim_steps_timed: usize,
+    /// The same with the ideal physics (unicycle, true pose), measured in the same sitting.
+    sim_step_us_ideal: Option<f64>,
     /// Simulated seconds per wall second of the simulator alone.
     sim_realtime_factor: Option<f64>,
     /// Whole stack (simulator + move_base + navfn + DWA) with θ1, simulated seconds per wall second.
@@ -181,7 +189,13 @@ fn td3_update_rate(repeats: usize, seconds: f64) -> Result<UpdateRate> {
 }
 
 /// End-to-end APPLE training throughput with `threads` collectors, feedback signals per second.
-fn train_rate(method: appl_learn::Method, nav: &NavConfig, threads: usize, budget: u64) -> Result<f64> {
+fn train_rate(
+    method: appl_learn::Method,
+    sim: &SimConfig,
+    nav: &NavConfig,
+    threads: usize,
+    budget: u64,
+) -> Result<f64> {
     use appl_learn::feedback::Levels;
     use appl_learn::train::{Hyper, Progress, TrainSpec, train};
     let levels = match method {
@@ -192,7 +206,7 @@ fn train_rate(method: appl_learn::Method, nav: &NavConfig, threads: usize, budge
         hyper: Hyper::paper(method, levels),
         library: ParamSet::library_all(),
         worlds: std::sync::Arc::new("barn:train".parse::<WorldSpec>()?.load()?),
-        sim: SimConfig::default(),
+        sim: sim.clone(),
         nav: nav.clone(),
         budget,
         seed: 0,
@@ -205,7 +219,7 @@ fn train_rate(method: appl_learn::Method, nav: &NavConfig, threads: usize, budge
 }
 
 /// End-to-end APPLR training throughput (TD3 past its warm-up), environment steps per second.
-fn applr_train_rate(nav: &NavConfig, threads: usize, budget: u64) -> Result<f64> {
+fn applr_train_rate(sim: &SimConfig, nav: &NavConfig, threads: usize, budget: u64) -> Result<f64> {
     use appl_learn::applr::{ApplrHyper, ApplrSpec, train_applr};
     let mut hyper = ApplrHyper::default();
     // Timing the learner needs updates from the start: no random warm-up beyond one batch.
@@ -213,7 +227,7 @@ fn applr_train_rate(nav: &NavConfig, threads: usize, budget: u64) -> Result<f64>
     let spec = ApplrSpec {
         hyper,
         worlds: std::sync::Arc::new("barn:train".parse::<WorldSpec>()?.load()?),
-        sim: SimConfig::default(),
+        sim: sim.clone(),
         nav: nav.clone(),
         initial: ParamSet::default_dwa(),
         budget,
@@ -285,8 +299,8 @@ struct SimCost {
     realtime_factor: f64,
 }
 
-fn sim_step_cost(worlds: &[World], repeats: usize) -> Result<SimCost> {
-    let mut sim = Sim::new(SimConfig::default())?;
+fn sim_step_cost(worlds: &[World], sim_cfg: &SimConfig, repeats: usize) -> Result<SimCost> {
+    let mut sim = Sim::new(sim_cfg.clone())?;
     let mut best = SimCost { step: Cost { us: f64::INFINITY, timed: 0 }, realtime_factor: 0.0 };
     for _ in 0..repeats {
         let (mut steps, mut sim_seconds, mut wall) = (0, 0.0, 0.0);
@@ -322,8 +336,7 @@ struct StackCost {
     ns_per_cell_update: f64,
 }
 
-fn stack_cost(worlds: &[World], nav_cfg: &NavConfig) -> Result<StackCost> {
-    let sim_cfg = SimConfig::default();
+fn stack_cost(worlds: &[World], sim_cfg: &SimConfig, nav_cfg: &NavConfig) -> Result<StackCost> {
     let mut sim = Sim::new(sim_cfg.clone())?;
     let mut nav = Navigator::new(nav_cfg.clone(), &ParamSet::default_dwa(), &sim_cfg.laser)?;
     let mut parts = PartCosts::default();
@@ -384,10 +397,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     anyhow::ensure!(!args.tier.is_empty(), "--tier: name at least one tier");
     let spec: WorldSpec = args.worlds.parse()?;
     let worlds = spec.load()?;
-    let (scan, sim_alone) = if args.stack_only {
-        (None, None)
+    let sim_cfg = crate::commands::sim_config(args.physics, crate::commands::Switch::On);
+    let ideal = crate::commands::sim_config(crate::commands::PhysicsArg::Ideal, crate::commands::Switch::On);
+    let (scan, sim_alone, sim_ideal) = if args.stack_only {
+        (None, None, None)
     } else {
-        (Some(scan_cost(&worlds, args.repeats)), Some(sim_step_cost(&worlds, args.repeats)?))
+        (
+            Some(scan_cost(&worlds, args.repeats)),
+            Some(sim_step_cost(&worlds, &sim_cfg, args.repeats)?),
+            Some(sim_step_cost(&worlds, &ideal, args.repeats)?),
+        )
     };
     let train_threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let (mut disc, mut cont, mut td3) = (None, None, None);
@@ -401,21 +420,23 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     for &tier in &args.tier {
         let nav_cfg = NavConfig { tier: tier.into(), ..NavConfig::default() };
-        let stack = stack_cost(&worlds, &nav_cfg)?;
+        let stack = stack_cost(&worlds, &sim_cfg, &nav_cfg)?;
         let (mut train_disc, mut train_cont, mut train_applr) = (None, None, None);
         if !args.stack_only {
             let n = args.train_feedback;
-            train_disc = Some(train_rate(appl_learn::Method::Discrete, &nav_cfg, train_threads, n)?);
-            train_cont = Some(train_rate(appl_learn::Method::Continuous, &nav_cfg, train_threads, n)?);
-            train_applr = Some(applr_train_rate(&nav_cfg, train_threads, n)?);
+            train_disc = Some(train_rate(appl_learn::Method::Discrete, &sim_cfg, &nav_cfg, train_threads, n)?);
+            train_cont = Some(train_rate(appl_learn::Method::Continuous, &sim_cfg, &nav_cfg, train_threads, n)?);
+            train_applr = Some(applr_train_rate(&sim_cfg, &nav_cfg, train_threads, n)?);
         }
         let report = Report {
             tier: nav_cfg.tier.name(),
+            physics: appl_sim::Physics::from(args.physics).name(),
             worlds: worlds.len(),
             scan_us: scan.map(|c| c.us),
             scans_timed: scan.map_or(0, |c| c.timed),
             sim_step_us: sim_alone.map(|c| c.step.us),
             sim_steps_timed: sim_alone.map_or(0, |c| c.step.timed),
+            sim_step_us_ideal: sim_ideal.map(|c| c.step.us),
             sim_realtime_factor: sim_alone.map(|c| c.realtime_factor),
             realtime_factor: stack.realtime_factor,
             per_tick_us: stack.per_tick_us,
@@ -457,12 +478,16 @@ fn print_report(
         println!("{}", serde_json::to_string(&report).expect("a report of numbers serialises"));
     } else {
         println!("tier                  {}", report.tier);
+        println!("physics               {}", report.physics);
         println!("worlds                {}", report.worlds);
         if let Some(us) = report.scan_us {
             println!("720-beam scan         {us:.2} µs  ({} scans)", report.scans_timed);
         }
         if let (Some(us), Some(rf)) = (report.sim_step_us, report.sim_realtime_factor) {
             println!("simulator step (50 ms) {us:.2} µs  ({} steps)", report.sim_steps_timed);
+            if let Some(ideal) = report.sim_step_us_ideal {
+                println!("  with ideal physics  {ideal:.2} µs  ({:.2}× as long with {})", us / ideal, report.physics);
+            }
             println!("simulator alone       {rf:.0}× real time");
         }
         let p = &report.per_tick_us;

@@ -17,11 +17,32 @@ pub enum Switch {
     Off,
 }
 
-/// Sensor and actuation noise: on (the defaults documented in `SimConfig`) or off.
-pub fn sim_config(noise: Switch) -> SimConfig {
+/// The simulator for a physics preset, with sensor and actuation noise on (the defaults
+/// documented in `SimConfig`) or off.
+pub fn sim_config(physics: PhysicsArg, noise: Switch) -> SimConfig {
+    let cfg = SimConfig::with_physics(physics.into());
     match noise {
-        Switch::On => SimConfig::default(),
-        Switch::Off => SimConfig::noiseless(),
+        Switch::On => cfg,
+        Switch::Off => cfg.without_noise(),
+    }
+}
+
+/// `--physics`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum PhysicsArg {
+    /// Skid-steer drive; the stack reads robot_localization's estimate (wheel odometry + gyro).
+    #[default]
+    Jackal,
+    /// Unicycle drive; the stack reads the true pose (every result before the Jackal physics).
+    Ideal,
+}
+
+impl From<PhysicsArg> for appl_sim::Physics {
+    fn from(p: PhysicsArg) -> Self {
+        match p {
+            PhysicsArg::Jackal => appl_sim::Physics::Jackal,
+            PhysicsArg::Ideal => appl_sim::Physics::Ideal,
+        }
     }
 }
 
@@ -32,6 +53,11 @@ pub struct StackArgs {
     /// Laser and actuation noise (`off` makes every run of a world identical).
     #[arg(long, value_enum, default_value = "on")]
     pub noise: Switch,
+    /// How the simulated Jackal moves and what the stack believes: `jackal` (skid-steer slip,
+    /// the stack reads robot_localization's EKF estimate, not the truth; README "What is
+    /// simulated") or `ideal` (an exact unicycle whose true pose the stack reads).
+    #[arg(long, value_enum, default_value = "jackal")]
+    pub physics: PhysicsArg,
     /// A TOML file overriding navigation-stack settings (the fields of `NavConfig`, e.g.
     /// `[planner]` `meter_scoring_applied = true`); unknown keys are errors.
     #[arg(long)]
@@ -80,7 +106,7 @@ impl From<DeployArg> for appl_learn::policy::Deployment {
 
 impl StackArgs {
     pub fn sim(&self) -> SimConfig {
-        sim_config(self.noise)
+        sim_config(self.physics, self.noise)
     }
 
     /// `--nav-config` read and checked, or the BARN Jackal defaults; `--tier` applied.
@@ -165,6 +191,7 @@ pub fn main_job() -> Result<()> {
         seed: 0,
         train_tier: TierArg::Faithful,
         deploy: DeployArg::Sample,
+        physics: PhysicsArg::Jackal,
     })
 }
 
@@ -206,6 +233,9 @@ pub struct SimulateArgs {
     /// Laser and actuation noise.
     #[arg(long, value_enum, default_value = "on")]
     pub noise: Switch,
+    /// `jackal` (skid-steer) or `ideal` (unicycle) drive; the follower steers by the true pose.
+    #[arg(long, value_enum, default_value = "jackal")]
+    pub physics: PhysicsArg,
     /// Cruise speed of the reference path follower, m/s.
     #[arg(long, default_value_t = 0.5)]
     pub speed: f64,
@@ -242,7 +272,7 @@ pub fn drive_follower(world: &World, cfg: SimConfig, seed: u64, speed: f64) -> R
 
 pub fn simulate(args: &SimulateArgs) -> Result<()> {
     let world = parse_one_world(&args.world)?;
-    let trace = drive_follower(&world, sim_config(args.noise), args.seed, args.speed)?;
+    let trace = drive_follower(&world, sim_config(args.physics, args.noise), args.seed, args.speed)?;
     let record = trace.record.clone().expect("finished episode");
     if let Some(path) = &args.trace {
         write_atomic(path, &serde_json::to_vec(&trace)?)?;
@@ -399,7 +429,7 @@ pub struct ScanArgs {
 
 pub fn scan(args: &ScanArgs) -> Result<()> {
     let world = parse_one_world(&args.world)?;
-    let cfg = sim_config(args.noise).laser;
+    let cfg = sim_config(PhysicsArg::default(), args.noise).laser;
     let laser = appl_sim::Laser::new(cfg.clone());
     let mut rng = appl_world::seed::stream(args.seed, &[appl_world::seed::label("scan")]);
     let scan = laser.scan(&world.index(), &args.pose, 0.0, &mut rng);

@@ -25,6 +25,23 @@ pub struct RunLine {
     /// How continuous APPLE chose θ (only on its lines).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub deploy: Option<appl_learn::policy::Deployment>,
+    /// The simulator's physics (`jackal`, `ideal`, or `custom` for other model pairs); lines
+    /// without it were driven before the Jackal physics existed, i.e. `ideal`.
+    pub physics: &'static str,
+    /// What a failed run was doing at the end (`appl_sim::FailureKind`: collision, spin, stalled,
+    /// back-and-forth, slow); absent for successes and for lines from before it was recorded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failure: Option<&'static str>,
+}
+
+/// What a run line's `physics` says for `cfg`.
+pub fn physics_name(cfg: &SimConfig) -> &'static str {
+    cfg.physics().map_or("custom", appl_sim::Physics::name)
+}
+
+/// The `physics` of a stored line (`ideal` if it predates the field).
+pub fn stored_physics(line: &serde_json::Value) -> &str {
+    line["physics"].as_str().unwrap_or("ideal")
 }
 
 /// The seed of run `run` in `world` (the same for every method).
@@ -76,12 +93,13 @@ pub fn run_one(
     let mut nav = Navigator::new(nav_cfg.clone(), chooser.initial(), &sim_cfg.laser)?;
     let mut choice_error = None;
     let out = match chooser {
-        Chooser::Fixed(p) => run_episode(world, &mut sim, &mut nav, seed, &p.name, trace, &mut |_| None)?,
+        // Always traced: a failure's kind is read from its last 30 s.
+        Chooser::Fixed(p) => run_episode(world, &mut sim, &mut nav, seed, &p.name, true, &mut |_| None)?,
         Chooser::Policy(l) => {
             // A sampling policy draws from its own stream of the run's seed: a run stays a
             // function of (world, run, seed), and the simulator's streams are untouched.
             let mut rng = appl_world::seed::stream(seed, &[label("deploy")]);
-            run_episode(world, &mut sim, &mut nav, seed, &l.name, trace, &mut |obs| match l.decide(obs, &mut rng) {
+            run_episode(world, &mut sim, &mut nav, seed, &l.name, true, &mut |obs| match l.decide(obs, &mut rng) {
                 Ok(theta) => Some(theta),
                 Err(e) => {
                     choice_error.get_or_insert(e);
@@ -94,6 +112,11 @@ pub fn run_one(
         bail!("policy {}: {e}", chooser.name());
     }
     let mb = &nav.move_base;
+    let failure = out
+        .trace
+        .as_ref()
+        .and_then(|t| appl_sim::FailureKind::of(&out.record, &t.samples))
+        .map(appl_sim::FailureKind::name);
     let line = RunLine {
         method: chooser.name().to_string(),
         run: 0,
@@ -107,8 +130,10 @@ pub fn run_one(
             Chooser::Policy(l) if matches!(l.policy, appl_learn::policy::Policy::Continuous(_)) => Some(l.mode),
             _ => None,
         },
+        physics: physics_name(sim_cfg),
+        failure,
     };
-    Ok((line, out.trace))
+    Ok((line, out.trace.filter(|_| trace)))
 }
 
 #[derive(serde::Serialize, Default, Clone, Debug)]

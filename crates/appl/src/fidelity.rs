@@ -51,6 +51,9 @@ pub struct FidelityArgs {
 struct JobLine {
     set: String,
     tier: String,
+    /// The simulator's physics (lines from before it was recorded: `ideal`).
+    #[serde(default = "ideal")]
+    physics: String,
     world: String,
     run: u64,
     success: bool,
@@ -74,6 +77,10 @@ pub fn parameter_sets(n: usize, seed: u64) -> Vec<ParamSet> {
     sets
 }
 
+fn ideal() -> String {
+    "ideal".into()
+}
+
 pub fn run(args: &FidelityArgs) -> Result<()> {
     if args.runs < 2 {
         bail!("--runs must be at least 2 (the per-world test needs two runs per tier)");
@@ -94,6 +101,16 @@ pub fn run(args: &FidelityArgs) -> Result<()> {
         for (i, l) in lines.iter().enumerate() {
             match serde_json::from_str::<JobLine>(l) {
                 Ok(j) => {
+                    let physics = crate::episodes::physics_name(&sim_cfg);
+                    if j.physics != physics {
+                        bail!(
+                            "{} line {}: driven with --physics {}, this run uses --physics {physics}; pass --physics {} to continue it, or choose another --out",
+                            runs_path.display(),
+                            i + 1,
+                            j.physics,
+                            j.physics
+                        );
+                    }
                     done.insert((j.set.clone(), j.tier.clone(), j.world.clone(), j.run), j);
                 }
                 // A line cut short by an interruption is the last one; anything else is damage.
@@ -143,6 +160,7 @@ pub fn run(args: &FidelityArgs) -> Result<()> {
                 let job = JobLine {
                     set: set.name.clone(),
                     tier: tier.name().into(),
+                    physics: line.physics.into(),
                     world: world.name.clone(),
                     run: r,
                     success: line.record.success,

@@ -76,6 +76,10 @@ pub struct ReproduceArgs {
     /// How continuous APPLE picks θ in the test runs: `sample` (θ ∼ π, the paper's) or `mean`.
     #[arg(long, value_enum, default_value = "sample")]
     pub deploy: crate::commands::DeployArg,
+    /// The simulator's physics for training and test runs: `jackal` (skid-steer, the stack reads
+    /// the EKF estimate) or `ideal` (unicycle, true pose: the studies before issue 22).
+    #[arg(long, value_enum, default_value = "jackal")]
+    pub physics: crate::commands::PhysicsArg,
 }
 
 /// Everything the study depends on (saved in summary.json).
@@ -96,6 +100,8 @@ pub struct Plan {
     pub train_tier: &'static str,
     /// Continuous APPLE's deployment mode in the test runs.
     pub deploy: &'static str,
+    /// The simulator's physics (`--physics`).
+    pub physics: &'static str,
 }
 
 impl Plan {
@@ -133,6 +139,7 @@ impl Plan {
             alpha: 0.05,
             train_tier: appl_nav::move_base::Tier::from(args.train_tier).name(),
             deploy: appl_learn::policy::Deployment::from(args.deploy).name(),
+            physics: appl_sim::Physics::from(args.physics).name(),
         };
         for (name, v) in [
             ("--apple-budget", plan.apple_budget),
@@ -170,6 +177,9 @@ pub struct Trained {
     pub wall_s: f64,
     /// Trained (or continued) by this invocation, rather than found finished.
     pub trained_now: bool,
+    /// APPLE's feedback bin scheme and its edges, from the card (None for the baselines).
+    pub bin_scheme: Option<String>,
+    pub bins: Option<String>,
 }
 
 pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
@@ -199,6 +209,9 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         let out = dir.join("models").join(name);
         let card_file = out.join("model.json");
         let done = card_file.exists().then(|| checkpoint::load(&card_file)).transpose()?;
+        if let Some(l) = &done {
+            crate::train::same_physics(&l.card, args.physics).with_context(|| format!("model {name}"))?;
+        }
         if let Some(l) = &done
             && l.card.progress.feedback >= *budget
         {
@@ -220,6 +233,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         let train_args = TrainArgs {
             method: method.to_string(),
             levels: levels.clone(),
+            bins: None,
             feedback: Some(*budget),
             seed: plan.seed,
             out: Some(out.clone()),
@@ -228,7 +242,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             threads: Some(plan.threads),
             resume: done.is_some(),
             checkpoint_every: None,
-            stack: crate::commands::StackArgs { tier: Some(train_tier), ..Default::default() },
+            stack: crate::commands::StackArgs { tier: Some(train_tier), physics: args.physics, ..Default::default() },
             quiet: false,
             from_samples: None,
             from_session: None,
@@ -242,7 +256,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     // Stage 2: runs.
     let worlds = plan.test_worlds.parse::<WorldSpec>()?.load()?;
     let runs_file = dir.join("runs.jsonl");
-    let mut done = read_runs(&runs_file, plan.deploy)?;
+    let mut done = read_runs(&runs_file, plan.deploy, plan.physics)?;
     let mut methods: Vec<(String, Chooser)> = vec![("theta1".into(), Chooser::Fixed(ParamSet::default_dwa()))];
     for (name, ..) in &models {
         methods.push((name.clone(), Chooser::load_policy(&dir.join("models").join(name), args.deploy.into())?));
@@ -252,7 +266,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         .append(true)
         .open(&runs_file)
         .with_context(|| format!("cannot open {}", runs_file.display()))?;
-    let sim = crate::commands::sim_config(crate::commands::Switch::On);
+    let sim = crate::commands::sim_config(args.physics, crate::commands::Switch::On);
     let nav = NavConfig::default();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(plan.threads).build()?;
     // One pass over every method's missing runs, so no core idles between methods.
@@ -379,6 +393,8 @@ fn trained_of(name: &str, budget: u64, l: &checkpoint::Loaded, now: bool) -> Tra
         episodes: l.card.progress.episodes,
         wall_s: l.card.wall_s,
         trained_now: now,
+        bin_scheme: l.card.hyper.apple().map(|h| h.scale.scheme.to_string()),
+        bins: l.card.hyper.apple().map(|h| h.scale.describe(h.levels)),
     }
 }
 
@@ -394,8 +410,9 @@ type Runs = BTreeMap<(String, String, u64), StoredRun>;
 
 /// The runs already in `runs.jsonl`; a partial last line (an interrupted write) is cut off.
 /// The test runs stored in `path`. Continuous APPLE's lines must have been deployed in
-/// `deploy` (lines from before `--deploy` existed were deployed by the mean).
-fn read_runs(path: &Path, deploy: &str) -> Result<Runs> {
+/// `deploy` (lines from before `--deploy` existed were deployed by the mean), and every line
+/// driven with `physics` (lines from before `--physics` existed: `ideal`).
+fn read_runs(path: &Path, deploy: &str, physics: &str) -> Result<Runs> {
     let mut runs = Runs::new();
     let Ok(bytes) = std::fs::read(path) else { return Ok(runs) };
     let whole = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
@@ -415,6 +432,13 @@ fn read_runs(path: &Path, deploy: &str) -> Result<Runs> {
         let run = v["run"].as_u64().with_context(|| format!("{}: no `run`", at()))?;
         let method = v["method"].as_str().with_context(|| format!("{}: no `method`", at()))?.to_string();
         let plan_switches = v["plan_switches"].as_u64();
+        let stored = crate::episodes::stored_physics(&v);
+        if stored != physics {
+            bail!(
+                "{}: driven with --physics {stored}, this study uses --physics {physics}; pass --physics {stored} to continue it, or choose another --out",
+                at()
+            );
+        }
         if method.starts_with("apple-cont") {
             let stored = v["deploy"].as_str().unwrap_or("mean");
             if stored != deploy {
@@ -447,6 +471,17 @@ fn summary_of(method: &str, runs: &Runs, worlds: &BTreeSet<String>, per_world: u
         runs.iter()
             .filter(|((m, w, r), _)| m == method && worlds.contains(w) && *r < per_world)
             .map(|(_, v)| &v.record),
+    )
+}
+
+/// The bin scheme(s) of the APPLE models, as the report names them.
+fn bin_schemes(trained: &[Trained]) -> String {
+    let schemes: BTreeSet<&str> = trained.iter().filter_map(|t| t.bin_scheme.as_deref()).collect();
+    let names: Vec<String> = schemes.iter().map(|s| format!("`{s}`")).collect();
+    format!(
+        "the {} bin scheme{} (`--bins` of `appl train`, README \"Where the paper is silent\"; each model's edges are in the training table)",
+        names.join(" and "),
+        if names.len() > 1 { "s" } else { "" }
     )
 }
 
@@ -505,6 +540,10 @@ fn report(
         }
     );
     r += &format!(
+        "- Simulator physics: `{}` (`--physics`; `jackal`: skid-steer drive, the navigation stack reads robot_localization's estimate; `ideal`: a unicycle whose true pose the stack reads).\n",
+        plan.physics
+    );
+    r += &format!(
         "- Training on the 250 BARN training worlds (`{}`), seed {}, {} threads: APPLE (disc.) and APPLE (cont.) at feedback resolutions {} with **{} feedback signals each** (paper: 2.5 M); APPLI with {} labelled context scans; APPLR with {} environment steps of 1 s.\n",
         plan.train_worlds,
         plan.seed,
@@ -515,8 +554,11 @@ fn report(
         plan.applr_budget
     );
     r += &format!(
-        "- Feedback: the oracle e = v·cos(g) at 1 Hz, read when each 1 s period ends, split into L equal bins over [0, 2] m/s (∞ = the value itself); parameters re-chosen at 1 Hz.\n- Evaluation: every method and Default DWA (θ1) on `{}` × **{} runs** each (paper: the 50 test worlds × 20), run r in world w with the same seed for every method, no exploration; continuous APPLE's θ: `{}` (`--deploy`).\n",
-        plan.test_worlds, plan.runs, plan.deploy
+        "- Feedback: the oracle e = v·cos(g) at 1 Hz, read when each 1 s period ends, split into L levels by {} (∞ = the value itself); parameters re-chosen at 1 Hz.\n- Evaluation: every method and Default DWA (θ1) on `{}` × **{} runs** each (paper: the 50 test worlds × 20), run r in world w with the same seed for every method, no exploration; continuous APPLE's θ: `{}` (`--deploy`).\n",
+        bin_schemes(trained),
+        plan.test_worlds,
+        plan.runs,
+        plan.deploy
     );
     r += &format!(
         "- Statistics: per test world, a two-sided Welch t-test on traversal time with every failed run (collision or timeout) counted as {} s; significant at p < {}. A share is the percentage of compared test worlds.\n",
@@ -534,16 +576,17 @@ fn report(
             wall_s
         );
     }
-    r += "## Training\n\n| model | budget | trained | episodes | wall time |\n|---|---|---|---|---|\n";
+    r += "## Training\n\n| model | budget | trained | episodes | wall time | feedback bins |\n|---|---|---|---|---|---|\n";
     for t in trained {
         r += &format!(
-            "| {} | {} | {} | {} | {:.1} min{} |\n",
+            "| {} | {} | {} | {} | {:.1} min{} | {} |\n",
             t.name,
             t.budget,
             t.progress,
             t.episodes,
             t.wall_s / 60.0,
-            if t.trained_now { "" } else { " (earlier)" }
+            if t.trained_now { "" } else { " (earlier)" },
+            t.bins.as_deref().unwrap_or("—")
         );
     }
     r += "\n## Test runs\n\n| method | runs | success | collision | timeout | mean time (successes) | mean time (failures = 100 s) | BARN score | global path switches / run |\n|---|---|---|---|---|---|---|---|---|\n";

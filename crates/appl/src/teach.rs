@@ -92,7 +92,7 @@ pub fn teach(args: &TeachArgs) -> Result<()> {
         library: header.library.clone(),
         explore_rate: header.explore_rate,
         normalization: hyper.normalization,
-        scale: header.scale,
+        scale: header.scale.clone(),
         sim: args.stack.sim(),
         nav,
         seed: header.seed,
@@ -109,6 +109,7 @@ pub fn teach(args: &TeachArgs) -> Result<()> {
         budget: 0,
         worlds: header.world.clone(),
         tier,
+        physics: args.stack.physics.into(),
         progress: Progress::default(),
         wall_s: 0.0,
         code_version: format!("{} ({})", env!("CARGO_PKG_VERSION"), env!("APPL_GIT_REV")),
@@ -173,7 +174,7 @@ fn new_session(args: &TeachArgs) -> Result<Prepared> {
         mode,
         explore_rate: args.explore,
         seed: args.seed,
-        scale: hyper.scale,
+        scale: hyper.scale.clone(),
         library,
     };
     let learner = hyper.learner(header.library.len(), args.seed)?;

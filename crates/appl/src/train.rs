@@ -4,7 +4,7 @@
 
 use anyhow::{Context, Result, bail};
 use appl_learn::checkpoint::{self, MethodHyper, Model, ModelCard, current_ranges};
-use appl_learn::feedback::Levels;
+use appl_learn::feedback::{BinScheme, BinsChoice, Levels};
 use appl_learn::policy::{Learner, Method};
 use appl_learn::train::{Hyper, Progress, RoundStats, TrainSpec, train as train_loop};
 use appl_nav::params::ParamSet;
@@ -25,6 +25,14 @@ pub struct TrainArgs {
     /// Feedback levels: 2, 3, 5, 10, … or inf (continuous feedback). APPLE only.
     #[arg(long, default_value = "3")]
     pub levels: String,
+    /// How the feedback levels divide the oracle's values (APPLE, discrete levels): `equal` (L
+    /// equal bins over [0, 2] m/s, the default), `equal-top` (L equal bins over [0, v_top], the
+    /// largest max_vel_x the method can choose), `quantile` (an equal share of the oracle's
+    /// values per level, fitted once on Default and library driving in --world and saved in the
+    /// card) or the edges themselves (`0,0.3,0.6,2`: L + 1 increasing numbers, m/s). Overrides
+    /// `[scale]` in --hyper.
+    #[arg(long)]
+    pub bins: Option<String>,
     /// The training budget: feedback signals for APPLE (default 20000; the paper: 2500000),
     /// labelled context scans for APPLI (default 15000), environment steps of 1 s for APPLR
     /// (default 20000).
@@ -268,6 +276,9 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         bail!("--updates is for --from-samples and --from-session");
     }
     let method: Method = args.method.parse().map_err(anyhow::Error::msg).context("--method")?;
+    if args.bins.is_some() && matches!(method, Method::Appli | Method::Applr) {
+        bail!("--bins is for APPLE's feedback levels, not {method}");
+    }
     match method {
         Method::Appli => return crate::baselines::train_appli(args),
         Method::Applr => return crate::baselines::train_applr(args),
@@ -300,6 +311,8 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             );
         };
         same_tier(&loaded.card, nav.tier)?;
+        same_physics(&loaded.card, args.stack.physics)?;
+        same_bins(args, &loaded.card)?;
         let p = loaded.card.progress.clone();
         (learner, loaded.card, p)
     } else {
@@ -307,6 +320,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             bail!("{} already holds a model: pass --resume to continue it, or choose another --out", out.display());
         }
         let (library, hyper) = library_and_hyper(args, method, levels)?;
+        let hyper = resolve_bins(args, hyper, &library)?;
         let learner = hyper.learner(library.len(), args.seed)?;
         let card =
             new_card(args, model_name(method, levels), method, MethodHyper::Apple(hyper), library, threads, nav.tier);
@@ -395,6 +409,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     );
     if let Some(l) = level_shares(&level_totals) {
         println!("feedback levels (lowest first, share of this run's samples): {l}");
+        println!("feedback bins: {}", spec.hyper.scale.describe(spec.hyper.levels));
     }
     Ok(())
 }
@@ -418,7 +433,71 @@ fn library_and_hyper(args: &TrainArgs, method: Method, levels: Levels) -> Result
             bail!("--hyper {}: method and levels come from --method and --levels", p.display());
         }
     }
+    apply_bins(args, &mut hyper)?;
     Ok((library, hyper))
+}
+
+/// `--bins` applied to `hyper.scale` (a scheme's name, or explicit edges), then checked.
+fn apply_bins(args: &TrainArgs, hyper: &mut Hyper) -> Result<()> {
+    let Some(text) = &args.bins else { return Ok(()) };
+    let choice: BinsChoice = text.parse().map_err(anyhow::Error::msg).context("--bins")?;
+    let scale = &mut hyper.scale;
+    (scale.edges, scale.values) = (Vec::new(), Vec::new());
+    match choice {
+        BinsChoice::Scheme(s) => scale.scheme = s,
+        BinsChoice::Edges(e) => (scale.scheme, scale.edges) = (BinScheme::Edges, e),
+    }
+    hyper.validate().map_err(anyhow::Error::msg).with_context(|| format!("--bins {text}"))
+}
+
+/// `--resume` with `--bins`: the checkpoint must have been trained with those bins.
+fn same_bins(args: &TrainArgs, card: &ModelCard) -> Result<()> {
+    let (Some(text), Some(h)) = (&args.bins, card.hyper.apple()) else { return Ok(()) };
+    let same = match text.parse::<BinsChoice>().map_err(anyhow::Error::msg).context("--bins")? {
+        BinsChoice::Scheme(s) => h.scale.scheme == s,
+        BinsChoice::Edges(e) => h.scale.scheme == BinScheme::Edges && h.scale.edges == e,
+    };
+    if !same {
+        bail!(
+            "--resume: {} was trained with {} bins ({}), not --bins {text}; leave --bins out to continue it, or train a new model with another --out",
+            card.name,
+            h.scale.scheme,
+            h.scale.describe(h.levels)
+        );
+    }
+    Ok(())
+}
+
+/// `hyper` with its feedback bins resolved for a run with `library` (equal edges filled in,
+/// equal-top's v_top, quantile bins fitted on Default and library driving in `--world`, with
+/// `--seed`, `--threads` and the stack flags; once per process for the same inputs).
+fn resolve_bins(args: &TrainArgs, hyper: Hyper, library: &[ParamSet]) -> Result<Hyper> {
+    use appl_learn::train::{TrainError, bin_sample, bin_sets};
+    static FITTED: std::sync::Mutex<Vec<(String, Vec<f32>)>> = std::sync::Mutex::new(Vec::new());
+    let sample = || -> std::result::Result<Vec<f32>, TrainError> {
+        let config = |e: anyhow::Error| TrainError::Config(format!("{e:#}"));
+        let (sim, nav) = (args.stack.sim(), args.stack.nav().map_err(config)?);
+        let periods = hyper.scale.fit_periods as usize;
+        let key = format!("{} {} {periods} {library:?} {sim:?} {nav:?}", args.seed, args.world);
+        if let Some((_, v)) = FITTED.lock().expect("not poisoned").iter().find(|(k, _)| *k == key) {
+            return Ok(v.clone());
+        }
+        let worlds =
+            args.world.parse::<WorldSpec>().map_err(|e| config(e.into()))?.load().map_err(|e| config(e.into()))?;
+        let sets = bin_sets(library).len();
+        if !args.quiet {
+            println!(
+                "fitting quantile bins: Default and the library ({sets} sets) drive {periods} periods each in {}",
+                args.world
+            );
+        }
+        let threads = thread_count(args).map_err(config)?;
+        let seed = appl_world::seed::derive(args.seed, &[appl_world::seed::label("bins")]);
+        let values = bin_sample(library, &worlds, &sim, &nav, periods, seed, threads)?;
+        FITTED.lock().expect("not poisoned").push((key, values.clone()));
+        Ok(values)
+    };
+    hyper.resolve_bins(library, sample).map_err(|e| anyhow::anyhow!("feedback bins: {e}"))
 }
 
 /// A fresh card for a run of `args` (training worlds `--world`).
@@ -431,6 +510,20 @@ pub fn same_tier(card: &appl_learn::checkpoint::ModelCard, tier: appl_nav::move_
             card.tier.name(),
             tier.name(),
             card.tier.name()
+        );
+    }
+    Ok(())
+}
+
+/// `--resume` continues a model in the physics it was trained in.
+pub fn same_physics(card: &appl_learn::checkpoint::ModelCard, physics: crate::commands::PhysicsArg) -> Result<()> {
+    let physics = appl_sim::Physics::from(physics);
+    if card.physics != physics {
+        bail!(
+            "--resume: {} was trained with --physics {}, this run would use --physics {physics}; pass --physics {} to continue it, or train a new model with another --out",
+            card.name,
+            card.physics,
+            card.physics
         );
     }
     Ok(())
@@ -457,6 +550,7 @@ pub fn new_card(
         budget: args.feedback.unwrap_or(0),
         worlds: args.world.clone(),
         tier,
+        physics: args.stack.physics.into(),
         progress: Progress::default(),
         wall_s: 0.0,
         code_version: format!("{} ({})", env!("CARGO_PKG_VERSION"), env!("APPL_GIT_REV")),
@@ -479,6 +573,7 @@ fn train_from_session(args: &TrainArgs, dir: &Path) -> Result<()> {
     if let Some(p) = &args.learner.hyper {
         hyper = load_hyper(hyper, p, Hyper::validate)?;
     }
+    apply_bins(args, &mut hyper)?;
     let out = args.out.clone().unwrap_or_else(|| dir.join("offline"));
     train_offline(args, hyper, header.library, &log_file, &out, &format!("session:{}", dir.display()))
 }
@@ -501,7 +596,8 @@ fn train_offline(
     let sets = (method == Method::Discrete).then_some(library.len());
     let lines = text.lines().count();
     let mut dataset = appl_learn::dataset::Dataset::new(appl_learn::observation::BEAMS, lines.max(1));
-    let (scale, count) = (hyper.scale, levels.count());
+    let hyper = resolve_bins(args, hyper, &library)?;
+    let (scale, count) = (hyper.scale.clone(), levels.count());
     let summary = appl_learn::record::read_samples(
         &text,
         sets,

@@ -180,6 +180,26 @@ fn exported_worlds_load_back_as_files() {
 }
 
 #[test]
+fn run_records_its_physics_and_ideal_physics_replays_the_published_runs() {
+    let first = |physics: &str| -> serde_json::Value {
+        let out = appl(&["run", "--world", "barn:0", "--runs", "1", "--json", "--physics", physics]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        serde_json::from_str(stdout(&out).lines().next().unwrap()).unwrap()
+    };
+    let ideal = first("ideal");
+    assert_eq!(ideal["physics"], "ideal");
+    // docs/results/default-dwa-barn-all-10runs.jsonl, barn:0 run 0.
+    assert_eq!((ideal["time_s"].as_f64(), ideal["plans"].as_u64()), (Some(33.245), Some(670)));
+    let jackal = first("jackal");
+    assert_eq!(jackal["physics"], "jackal");
+    assert_eq!(jackal["seed"], ideal["seed"]);
+    assert_ne!(jackal["time_s"], ideal["time_s"]);
+    let out = appl(&["run", "--world", "barn:0", "--physics", "gazebo"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--physics"), "{}", stderr(&out));
+}
+
+#[test]
 fn run_prints_one_json_line_per_run_identical_for_any_thread_count() {
     let dir = temp_dir("run");
     let barn = dir.join("barn.txt");
@@ -238,6 +258,7 @@ fn bench_stack_only_reports_every_part_of_the_stack_in_each_tier_and_skips_the_r
         stdout(&out).lines().map(|l| serde_json::from_str(l).expect("one JSON object per line")).collect();
     let tiers: Vec<&str> = reports.iter().map(|r| r["tier"].as_str().unwrap()).collect();
     assert_eq!(tiers, ["faithful", "fast"]);
+    assert!(reports.iter().all(|r| r["physics"] == "jackal"), "the Jackal physics is the default: {reports:?}");
     // The fast tier's navfn plans on a window: fewer cell updates per propagation.
     let updates = |r: &serde_json::Value| r["navfn_cell_updates_per_propagation"].as_f64().unwrap();
     assert!(updates(&reports[1]) < updates(&reports[0]), "{reports:?}");
@@ -252,6 +273,7 @@ fn bench_stack_only_reports_every_part_of_the_stack_in_each_tier_and_skips_the_r
     for skipped in [
         "scan_us",
         "sim_step_us",
+        "sim_step_us_ideal",
         "sim_realtime_factor",
         "update_steps_per_s",
         "train_feedback_per_s",
@@ -417,6 +439,26 @@ fn train_writes_a_model_curve_and_checkpoint_that_run_policy_deploys_and_resume_
         !other_tier.status.success() && stderr(&other_tier).contains("trained in the faithful tier"),
         "{}",
         stderr(&other_tier)
+    );
+    // …and in the physics it was trained with (the card says which).
+    assert_eq!(card["physics"], "jackal");
+    let other_physics = appl(&[
+        "train",
+        "--feedback",
+        "140",
+        "--world",
+        "barn:0",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--resume",
+        "--physics",
+        "ideal",
+    ]);
+    assert!(
+        !other_physics.status.success() && stderr(&other_physics).contains("trained with --physics jackal"),
+        "{}",
+        stderr(&other_physics)
     );
     let fast = dir.join("fast");
     let o = appl(&[
@@ -792,4 +834,70 @@ fn continuous_apple_deploys_by_a_seeded_sample_or_by_the_mean_and_each_run_repea
     let o = appl(&["run", "--world", "barn:0", "--deploy", "sample"]);
     assert!(!o.status.success() && stderr(&o).contains("--policy"), "{}", stderr(&o));
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn train_with_quantile_bins_saves_the_fitted_edges_and_bad_bins_name_the_field() {
+    let dir = temp_dir("bins");
+    let hyper = dir.join("h.toml");
+    // A tiny fit: Default and the 6 other library sets drive 4 periods each.
+    std::fs::write(&hyper, "[scale]\nfit_periods = 4\n").unwrap();
+    let out = dir.join("q");
+    let (h, o) = (hyper.to_str().unwrap(), out.to_str().unwrap());
+    let common = ["train", "--method", "apple-disc", "--levels", "3", "--world", "barn:0", "--threads", "2"];
+    let run = |extra: &[&str]| appl(&[&common[..], extra].concat());
+    let t = run(&["--bins", "quantile", "--feedback", "20", "--hyper", h, "--out", o, "--quiet"]);
+    assert!(t.status.success(), "{}", stderr(&t));
+    let card: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("model.json")).unwrap()).unwrap();
+    let scale = &card["hyper"]["scale"];
+    assert_eq!(scale["scheme"], "quantile", "{scale}");
+    let edges: Vec<f64> = scale["edges"].as_array().unwrap().iter().map(|e| e.as_f64().unwrap()).collect();
+    assert_eq!(edges.len(), 4, "{scale}");
+    assert!(edges.windows(2).all(|w| w[0] < w[1]), "{scale}");
+    assert_eq!(scale["values"].as_array().unwrap().len(), 3, "{scale}");
+    // The level shares and the bins in force are printed.
+    let text = stdout(&t);
+    let shares = text.lines().find(|l| l.starts_with("feedback levels")).unwrap_or_else(|| panic!("{text}"));
+    assert_eq!(shares.matches(" / ").count(), 2, "{shares}");
+    assert!(text.contains("feedback bins: quantile: edges"), "{text}");
+    // Resuming keeps the fitted edges (no refit) and refuses other bins.
+    let r = run(&["--feedback", "30", "--out", o, "--quiet", "--resume"]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let again: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("model.json")).unwrap()).unwrap();
+    assert_eq!(again["hyper"]["scale"], card["hyper"]["scale"]);
+    let r = run(&["--feedback", "40", "--out", o, "--quiet", "--resume", "--bins", "equal"]);
+    assert!(!r.status.success() && stderr(&r).contains("trained with quantile bins"), "{}", stderr(&r));
+
+    // Equal bins over [0, v_top]: the library's fastest max_vel_x, θ4's 1.91 m/s.
+    let top = dir.join("top");
+    let t = run(&["--bins", "equal-top", "--feedback", "10", "--out", top.to_str().unwrap(), "--quiet"]);
+    assert!(t.status.success(), "{}", stderr(&t));
+    let card: serde_json::Value = serde_json::from_slice(&std::fs::read(top.join("model.json")).unwrap()).unwrap();
+    let scale = &card["hyper"]["scale"];
+    assert_eq!((scale["scheme"].as_str(), scale["max"].as_f64()), (Some("equal-top"), Some(1.91)), "{scale}");
+    assert_eq!(scale["edges"].as_array().unwrap().len(), 4, "{scale}");
+
+    // Bad bins are errors naming the flag or the field, before anything is driven.
+    let x = dir.join("x");
+    let x = x.to_str().unwrap();
+    let cases = [
+        ("scheme = \"median\"", "scale.scheme"),
+        ("scheme = \"edges\"\nedges = [0, 1, 0.5, 2]", "scale.edges must increase"),
+        ("scheme = \"edges\"\nedges = [0, 1, 2]", "scale.edges has 3 entries, 3 levels need 4"),
+        ("scheme = \"edges\"\nedges = [0, nan, 1, 2]", "scale.edges[1] is NaN"),
+        ("edges = [0, 0.5, 1, 2]", "set scheme = \"edges\""),
+    ];
+    for (text, needle) in cases {
+        std::fs::write(&hyper, format!("[scale]\n{text}\n")).unwrap();
+        let o = run(&["--hyper", h, "--out", x, "--quiet"]);
+        assert!(!o.status.success() && stderr(&o).contains(needle), "{needle}: {}", stderr(&o));
+    }
+    for (bins, needle) in [("0,0.5", "scale.edges has 2 entries"), ("median", "--bins"), ("0,x,1,2", "`x`")] {
+        let o = run(&["--bins", bins, "--out", x, "--quiet"]);
+        assert!(!o.status.success() && stderr(&o).contains(needle), "{needle}: {}", stderr(&o));
+    }
+    let o = appl(&["train", "--method", "applr", "--bins", "quantile", "--out", x, "--quiet"]);
+    assert!(!o.status.success() && stderr(&o).contains("--bins is for APPLE"), "{}", stderr(&o));
+    assert!(!dir.join("x").exists(), "nothing written for bad input");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -65,6 +65,12 @@ fn reproduce_trains_runs_compares_reports_and_resumes_without_redoing_anything()
     assert!(lines.iter().filter(|l| l["method"] == "theta1").all(|l| l.get("deploy").is_none()), "{runs}");
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(report.contains("continuous APPLE's θ: `sample`"), "{report}");
+    // The Jackal physics by default, on every line and in the report.
+    assert!(lines.iter().all(|l| l["physics"] == "jackal"), "{runs}");
+    assert!(report.contains("Simulator physics: `jackal`"), "{report}");
+    // The report names the feedback bin scheme, and each APPLE model's edges.
+    assert!(report.contains("split into L levels by the `equal` bin scheme"), "{report}");
+    assert!(report.contains("| equal: edges 0.000 / 1.000 / 2.000 m/s |"), "{report}");
     let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["methods"].as_array().unwrap().len(), 7);
     let claims = summary["claims"].as_array().unwrap();
@@ -122,6 +128,13 @@ fn reproduce_trains_runs_compares_reports_and_resumes_without_redoing_anything()
     let o = appl(&mean);
     assert!(!o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("deployed with --deploy sample, this study uses --deploy mean"), "{}", text(&o));
+    assert_eq!(std::fs::read_to_string(dir.join("runs.jsonl")).unwrap(), runs, "nothing written");
+    // Nor may it continue in the other physics.
+    let mut ideal = args.to_vec();
+    ideal.extend(["--physics", "ideal"]);
+    let o = appl(&ideal);
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("trained with --physics jackal"), "{}", text(&o));
     assert_eq!(std::fs::read_to_string(dir.join("runs.jsonl")).unwrap(), runs, "nothing written");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -56,7 +56,8 @@ pub struct Trace {
 /// - `collision`: the run ended in a collision;
 /// - `spin`: base_link stayed within [`STILL_RADIUS_M`] of where the window began while the
 ///   heading turned through at least a full turn (the stuck-flag spin of an in-place rotation);
-/// - `stalled`: it stayed within [`STILL_RADIUS_M`] and turned less;
+/// - `stalled`: it stayed within [`STILL_RADIUS_M`] and turned less — standing, or creeping
+///   forward and escaping backward on the spot (Default in barn:264 does this for 70 s);
 /// - `back-and-forth`: it stayed within [`SHUTTLE_RADIUS_M`] but drove at least
 ///   [`SHUTTLE_PATH_M`] (shuttling in front of a gap);
 /// - `slow`: anything else (still making ground when the time ran out).

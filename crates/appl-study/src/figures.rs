@@ -294,7 +294,9 @@ fn default_dwa(file: &RunFile) -> Result<Block, FiguresError> {
     };
     let mut b = Builder::new("default-dwa");
     b.from(&[&file.path])
-        .text("\n`appl run --world barn:all --params default --runs ")
+        .text("\n`appl run --world barn:all --params default --physics ")
+        .fig("physics", file.physics()?)
+        .text(" --runs ")
         .fig("runs-per-world", file.runs_per_world()?)
         .text(" --seed 0` (")
         .fig("runs", o.runs)
@@ -338,7 +340,9 @@ fn theta4_theta3(default: &RunFile, theta4: &RunFile, theta3: &RunFile) -> Resul
     let more = successes.values().filter(|(a, b)| a > b).count();
     let mut b = Builder::new("theta4-theta3");
     b.from(&[&theta4.path])
-        .text("\nθ4 (open_space), `appl run --world barn:all --params theta4 --runs ")
+        .text("\nθ4 (open_space), `appl run --world barn:all --params theta4 --physics ")
+        .fig("theta4.physics", theta4.physics()?)
+        .text(" --runs ")
         .fig("theta4.runs-per-world", theta4.runs_per_world()?)
         .text(" --seed 0 --json` (")
         .fig("theta4.runs", o4.runs)
@@ -371,8 +375,10 @@ fn theta4_theta3(default: &RunFile, theta4: &RunFile, theta3: &RunFile) -> Resul
         .fig("theta4.worlds-fewer-successes", fewer)
         .text(" worlds, more in ")
         .fig("theta4.worlds-more-successes", more)
-        .text("\n(`docs/results/theta4-barn-all-10runs.jsonl`). θ3 (narrow_corridor),\n`appl run --world barn:all --params theta3 --runs ")
+        .text("\n(`docs/results/theta4-barn-all-10runs.jsonl`). θ3 (narrow_corridor),\n`appl run --world barn:all --params theta3 --physics ")
         .from(&[&theta3.path])
+        .fig("theta3.physics", theta3.physics()?)
+        .text(" --runs ")
         .fig("theta3.runs-per-world", theta3.runs_per_world()?)
         .text(" --seed 0 --json` (")
         .fig("theta3.runs", o3.runs)
@@ -710,6 +716,7 @@ mod tests {
             nav_metric: if success { 0.3 } else { 0.0 },
             recoveries: 0,
             plan_switches: None,
+            physics: "ideal".into(),
         }
     }
 

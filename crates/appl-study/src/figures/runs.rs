@@ -23,6 +23,8 @@ pub struct Run {
     pub recoveries: u64,
     /// Global path switches (absent in runs written before they were counted).
     pub plan_switches: Option<u64>,
+    /// The simulator's physics (`ideal` for runs written before it was recorded).
+    pub physics: String,
 }
 
 /// The runs of one file, as read.
@@ -115,6 +117,10 @@ pub fn parse_runs(path: &str, text: &str) -> Result<RunFile, FiguresError> {
                 None => None,
                 Some(s) => Some(s.as_u64().ok_or_else(|| at("`plan_switches` is not a whole number".into()))?),
             },
+            physics: match v.get("physics") {
+                None => "ideal".into(),
+                Some(p) => p.as_str().ok_or_else(|| at("`physics` is not a string".into()))?.to_string(),
+            },
         };
         runs.push(run);
     }
@@ -147,6 +153,15 @@ impl RunFile {
 
     pub fn worlds(&self) -> BTreeSet<&str> {
         self.runs.iter().map(|r| r.world.as_str()).collect()
+    }
+
+    /// The physics every run was driven with, required to be one.
+    pub fn physics(&self) -> Result<String, FiguresError> {
+        let all: BTreeSet<&str> = self.runs.iter().map(|r| r.physics.as_str()).collect();
+        match all.len() {
+            1 => Ok(all.first().expect("one physics").to_string()),
+            _ => Err(self.data_error(format!("runs of different physics: {all:?}"))),
+        }
     }
 
     /// Runs per world, required to be the same in every world.

@@ -70,10 +70,8 @@ impl Navigator {
 
     /// World pose → odom pose (where the estimate is exact; for drawings and tests).
     pub fn to_odom(&self, p: &Pose2) -> [f64; 3] {
-        let o = self.odom_origin;
-        let (s, c) = o.yaw.sin_cos();
-        let (dx, dy) = (p.x - o.x, p.y - o.y);
-        [c * dx + s * dy, -s * dx + c * dy, appl_world::geometry::wrap_angle(p.yaw - o.yaw)]
+        let q = appl_sim::odometry::world_to_frame(&self.odom_origin, p);
+        [q.x, q.y, q.yaw]
     }
 
     /// Odom point → world point (for drawings).

@@ -197,7 +197,16 @@ impl SimConfig {
         non_negative("actuation_noise.icr_offset_stddev", n.icr_offset_stddev)?;
         let k = &self.skid_steer;
         positive("skid_steer.wheel_separation_multiplier", k.wheel_separation_multiplier)?;
-        positive("skid_steer.icr_expansion", k.icr_expansion)?;
+        if !(k.icr_expansion.is_finite() && k.icr_expansion >= 1.0) {
+            return Err(ConfigError::new(
+                "skid_steer.icr_expansion",
+                k.icr_expansion,
+                "a finite number ≥ 1 (the treads' ICRs lie outside the track)",
+            ));
+        }
+        if (self.drive == DriveModel::SkidSteer || self.odometry == OdometryModel::Ekf) && r.track <= 0.0 {
+            return Err(ConfigError::new("robot.track", r.track, "a number > 0 for skid steering and wheel odometry"));
+        }
         if !k.icr_offset.is_finite() {
             return Err(ConfigError::new("skid_steer.icr_offset", k.icr_offset, "a finite number"));
         }
@@ -529,7 +538,8 @@ impl Sim {
                     let z2: f64 = StandardNormal.sample(&mut self.drive_rng);
                     self.slip[2] = decay * self.slip[2] + noise.icr_offset_stddev * innovation * z2;
                     let slip = Slip { linear: self.slip[0], angular: self.slip[1], icr_offset: self.slip[2] };
-                    self.body = self.cfg.skid_steer.track(self.body, self.velocity.v, self.velocity.w, slip, dt);
+                    self.body =
+                        self.cfg.skid_steer.body_velocity(self.body, self.velocity.v, self.velocity.w, slip, dt);
                     self.body
                 }
             };
@@ -630,7 +640,15 @@ struct Belief {
     imu_rng: StreamRng,
     /// The laser's pose in `odom` at the latest scan.
     laser_pose: Pose2,
+    /// Time since the last filter cycle, s (noetic predicts the published state over it).
+    since_cycle: f64,
 }
+
+/// Filter cycles at rest before the episode starts: robot_localization has been running for a
+/// while when BARN's `run.py` sends the goal, so its first, half-initialised output (the first
+/// message sets only the components it measures; the IMU's yaw then lands halfway between 0
+/// and the truth) is never what move_base starts from. One second's worth.
+const WARM_UP_CYCLES: usize = 50;
 
 impl Belief {
     fn new(cfg: &SimConfig) -> Self {
@@ -644,6 +662,7 @@ impl Belief {
             ekf: PlanarEkf::new(cfg.ekf.process_noise),
             imu_rng: stream(0, &[]),
             laser_pose: Pose2::new(0.0, 0.0, 0.0),
+            since_cycle: 0.0,
         }
     }
 
@@ -655,7 +674,11 @@ impl Belief {
         };
         if cfg.odometry == OdometryModel::Ekf {
             self.imu_rng = stream(seed, &[label("sim.imu")]);
-            self.cycle(cfg, pose);
+            for _ in 0..WARM_UP_CYCLES {
+                self.cycle(cfg, pose);
+            }
+            // The wheels have not turned: the episode's odometry starts at the odom origin.
+            self.wheels = WheelOdometry::new(cfg.skid_steer.wheel_separation_multiplier * cfg.robot.track);
             self.scan_taken(cfg);
         }
     }
@@ -671,6 +694,7 @@ impl Belief {
         self.rims[1] += (wheel.v + half) * dt;
         self.window = [self.window[1], wheel];
         self.true_rate = true_rate;
+        self.since_cycle += dt;
     }
 
     /// One 50 Hz cycle: the wheel odometry and IMU messages, each fused as robot_localization
@@ -681,6 +705,7 @@ impl Belief {
         }
         let e = &cfg.ekf;
         let period = 1.0 / e.rate_hz;
+        self.since_cycle = 0.0;
         self.wheels.advance(self.rims[0], self.rims[1]);
         self.rims = [0.0; 2];
         let v = 0.5 * (self.window[0].v + self.window[1].v);
@@ -715,10 +740,21 @@ impl Belief {
                 laser_pose: world_to_frame(&self.origin, &scan.laser_pose),
             },
             OdometryModel::Ekf => {
-                let s = self.ekf.state();
+                // Melodic publishes the last cycle's state; noetic (`predict_to_current_time`)
+                // predicts it to now.
+                let predicted;
+                let ekf = if cfg.ekf.profile == EkfProfile::Noetic && self.since_cycle > 0.0 {
+                    let mut e = self.ekf.clone();
+                    e.predict(self.since_cycle);
+                    predicted = e;
+                    &predicted
+                } else {
+                    &self.ekf
+                };
+                let s = ekf.state();
                 Odometry {
                     origin: self.origin,
-                    pose: self.ekf.pose(),
+                    pose: ekf.pose(),
                     twist: BodyTwist { vx: s[odometry::VX], vy: s[odometry::VY], w: s[odometry::VYAW] },
                     laser_pose: self.laser_pose,
                 }

@@ -158,7 +158,14 @@ impl PlanarEkf {
         if !self.initialised || dt <= 0.0 {
             return;
         }
-        let s = &self.state;
+        let j = Self::jacobian(&self.state, dt);
+        self.state = Self::transition(&self.state, dt);
+        self.covariance = j * self.covariance * j.transpose() + SMatrix::from_diagonal(&(self.process_noise * dt));
+    }
+
+    /// The motion model f: constant body velocity and acceleration, turned into the world frame
+    /// by the heading at the start of the step.
+    pub fn transition(s: &SVector<f64, N>, dt: f64) -> SVector<f64, N> {
         let (sy, cy) = s[YAW].sin_cos();
         let (vx, vy, ax, ay) = (s[VX], s[VY], s[AX], s[AY]);
         let half = 0.5 * dt * dt;
@@ -168,6 +175,14 @@ impl PlanarEkf {
         next[YAW] = wrap_angle(s[YAW] + s[VYAW] * dt);
         next[VX] += ax * dt;
         next[VY] += ay * dt;
+        next
+    }
+
+    /// ∂f/∂x at `s`.
+    pub fn jacobian(s: &SVector<f64, N>, dt: f64) -> SMatrix<f64, N, N> {
+        let (sy, cy) = s[YAW].sin_cos();
+        let (vx, vy, ax, ay) = (s[VX], s[VY], s[AX], s[AY]);
+        let half = 0.5 * dt * dt;
         let mut j = SMatrix::<f64, N, N>::identity();
         j[(X, YAW)] = (-sy * vx - cy * vy) * dt + (-sy * ax - cy * ay) * half;
         j[(X, VX)] = cy * dt;
@@ -182,12 +197,12 @@ impl PlanarEkf {
         j[(YAW, VYAW)] = dt;
         j[(VX, AX)] = dt;
         j[(VY, AY)] = dt;
-        self.state = next;
-        self.covariance = j * self.covariance * j.transpose() + SMatrix::from_diagonal(&(self.process_noise * dt));
+        j
     }
 
     /// Fuses a measurement of the state components `index` (the first one sets them outright, as
-    /// robot_localization's filter does with its first message).
+    /// robot_localization's filter does with its first message; its variances are floored first,
+    /// where robot_localization copies them raw — the same for every message the Jackal sends).
     pub fn correct<const M: usize>(&mut self, index: [usize; M], value: [f64; M], variance: [f64; M]) {
         let variance = variance.map(|v| v.max(MIN_VARIANCE));
         if !self.initialised {
@@ -207,9 +222,8 @@ impl PlanarEkf {
         }
         let r = SMatrix::<f64, M, M>::from_diagonal(&SVector::from(variance));
         let ph = self.covariance * h.transpose();
-        let Some(s_inv) = (h * ph + r).try_inverse() else {
-            return; // A singular innovation covariance: robot_localization skips the update too.
-        };
+        // H P Hᵀ + R is positive definite (R ≥ 1e-9 on the diagonal), so this never fails.
+        let Some(s_inv) = (h * ph + r).try_inverse() else { return };
         let gain = ph * s_inv;
         self.state += gain * innovation;
         self.state[YAW] = wrap_angle(self.state[YAW]);
@@ -283,6 +297,23 @@ mod tests {
             // …whose chords each miss the arc's by half a cycle's turn.
             let bound = k as f64 * v * dt * (0.5 * w * dt);
             assert!((p.x - truth.x).hypot(p.y - truth.y) < bound, "cycle {k}: {p:?} vs {truth:?}");
+        }
+    }
+
+    #[test]
+    fn the_jacobian_is_the_motion_models_derivative() {
+        let s = SVector::<f64, N>::from([0.3, -1.2, 2.1, 0.7, -0.05, 0.9, 0.4, -0.3]);
+        let dt = 0.02;
+        let j = PlanarEkf::jacobian(&s, dt);
+        for col in 0..N {
+            let h = 1e-6;
+            let (mut up, mut down) = (s, s);
+            up[col] += h;
+            down[col] -= h;
+            let d = (PlanarEkf::transition(&up, dt) - PlanarEkf::transition(&down, dt)) / (2.0 * h);
+            for row in 0..N {
+                assert!((d[row] - j[(row, col)]).abs() < 1e-8, "∂f{row}/∂x{col}: {} vs {}", d[row], j[(row, col)]);
+            }
         }
     }
 

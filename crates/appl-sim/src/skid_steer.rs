@@ -74,8 +74,10 @@ pub struct Slip {
 impl SkidSteerConfig {
     /// The body's velocity one substep on: the treads pull it toward the motion they impose for
     /// the controller's limited command `(v, w)`, as fast as friction allows; the sideways slide
-    /// follows the yaw rate the body actually has.
-    pub fn track(&self, body: BodyTwist, v: f64, w: f64, slip: Slip, dt: f64) -> BodyTwist {
+    /// follows the yaw rate the body actually has. The two traction limits act independently (a
+    /// simplification: lateral scrub in a turn does not shrink the longitudinal budget, as a
+    /// friction circle would).
+    pub fn body_velocity(&self, body: BodyTwist, v: f64, w: f64, slip: Slip, dt: f64) -> BodyTwist {
         let w_target = self.wheel_separation_multiplier / self.icr_expansion * w * (1.0 + slip.angular);
         let v_target = v * (1.0 + slip.linear);
         let dv = self.traction_mu * GRAVITY * dt;
@@ -115,7 +117,7 @@ mod tests {
         let cfg = SkidSteerConfig::default();
         let mut t = BodyTwist::ZERO;
         for _ in 0..10 {
-            t = cfg.track(t, 0.0, 1.0, Slip::default(), 0.005);
+            t = cfg.body_velocity(t, 0.0, 1.0, Slip::default(), 0.005);
         }
         assert!((t.w - 1.0).abs() < 1e-15 && t.vx == 0.0 && (t.vy + 0.033).abs() < 1e-15, "{t:?}");
         let start = Pose2::new(2.0, 3.0, 0.4);
@@ -140,7 +142,7 @@ mod tests {
     #[test]
     fn straight_driving_never_slides_and_the_unicycle_is_unchanged() {
         let cfg = SkidSteerConfig { icr_offset: 0.13, icr_expansion: 1.0, ..Default::default() };
-        let t = cfg.track(BodyTwist { vx: 0.7, vy: 0.0, w: 0.0 }, 0.7, 0.0, Slip::default(), 0.005);
+        let t = cfg.body_velocity(BodyTwist { vx: 0.7, vy: 0.0, w: 0.0 }, 0.7, 0.0, Slip::default(), 0.005);
         assert_eq!(t, BodyTwist { vx: 0.7, vy: -0.0, w: 0.0 });
         assert!(t.vy == 0.0);
         let p = Pose2::new(1.0, -2.0, 1.1);
@@ -150,7 +152,7 @@ mod tests {
         // χ = 1 with m = 1.5 turns 1.5× faster than commanded.
         let mut t = BodyTwist::ZERO;
         for _ in 0..20 {
-            t = cfg.track(t, 0.0, 1.0, Slip::default(), 0.005);
+            t = cfg.body_velocity(t, 0.0, 1.0, Slip::default(), 0.005);
         }
         assert!((t.w - 1.5).abs() < 1e-15, "{t:?}");
     }
@@ -178,7 +180,7 @@ mod tests {
         let mut body = BodyTwist::ZERO;
         let mut steps = 0;
         while body.vx < 0.5 {
-            body = cfg.track(body, 0.5, 0.0, Slip::default(), 0.005);
+            body = cfg.body_velocity(body, 0.5, 0.0, Slip::default(), 0.005);
             steps += 1;
         }
         // 0.5 m/s at μg = 4.90 m/s² takes 0.102 s: 21 substeps of 5 ms.

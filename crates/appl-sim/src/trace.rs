@@ -55,7 +55,8 @@ pub struct Trace {
 /// [`FAILURE_WINDOW_S`] seconds (the whole run if shorter). The rule, in order:
 /// - `collision`: the run ended in a collision;
 /// - `spin`: base_link stayed within [`STILL_RADIUS_M`] of where the window began while the
-///   heading turned through at least a full turn (the stuck-flag spin of an in-place rotation);
+///   heading turned through at least a full turn in total (|Δyaw| summed per tick, so turning
+///   back and forth counts too);
 /// - `stalled`: it stayed within [`STILL_RADIUS_M`] and turned less — standing, or creeping
 ///   forward and escaping backward on the spot (Default in barn:264 does this for 70 s);
 /// - `back-and-forth`: it stayed within [`SHUTTLE_RADIUS_M`] but drove at least

@@ -40,7 +40,7 @@ fn ramp_shortfall(w: f64) -> f64 {
 fn a_noiseless_turn_on_the_spot_circles_the_pivot_while_the_estimate_stays_put() {
     let world = open_world();
     let cfg = jackal(false);
-    let (k, track) = (cfg.skid_steer.clone(), cfg.robot.track);
+    let k = cfg.skid_steer.clone();
     let mut sim = Sim::new(cfg).unwrap();
     let start = sim.reset(&world, 7).pose;
     let pivot = start.transform([k.icr_offset, 0.0]);
@@ -64,7 +64,6 @@ fn a_noiseless_turn_on_the_spot_circles_the_pivot_while_the_estimate_stays_put()
     let turned = 10.0 - ramp_shortfall(1.0);
     let yaw = sim.pose().yaw;
     assert!(wrap_angle(yaw - start.yaw - turned).abs() < 1e-9, "{yaw} vs {}", wrap_angle(start.yaw + turned));
-    let _ = track;
 }
 
 #[test]
@@ -133,6 +132,51 @@ fn the_estimate_follows_a_noiseless_drive_and_its_yaw_is_the_imus() {
     // The odom frame has the world's axes and starts at the start position.
     let o = sim.odometry().origin;
     assert_eq!(o.yaw, 0.0);
+}
+
+#[test]
+fn the_estimate_starts_converged_on_the_truth() {
+    // robot_localization has run for a while when the goal is sent: no half-initialised yaw.
+    let world = open_world();
+    for noise in [false, true] {
+        let cfg = jackal(noise);
+        let mount = cfg.laser.mount;
+        let mut sim = Sim::new(cfg).unwrap();
+        let obs = sim.reset(&world, 2);
+        let truth = world_to_frame(&obs.odom.origin, &obs.pose);
+        assert!(wrap_angle(obs.odom.pose.yaw - truth.yaw).abs() < 1e-6, "{:?} vs {truth:?}", obs.odom);
+        assert_eq!((obs.odom.pose.x, obs.odom.pose.y), (0.0, 0.0));
+        let laser = truth.compose(&mount);
+        let l = obs.odom.laser_pose;
+        assert!(
+            (l.x - laser.x).abs() < 1e-6 && (l.y - laser.y).abs() < 1e-6 && wrap_angle(l.yaw - laser.yaw).abs() < 1e-6
+        );
+        assert_eq!(sim.wheel_odometry(), Pose2::new(0.0, 0.0, 0.0));
+    }
+}
+
+#[test]
+fn noetic_integrates_the_gyro_and_predicts_to_the_current_time() {
+    let world = open_world();
+    let mut cfg = jackal(false);
+    cfg.ekf.profile = appl_sim::EkfProfile::Noetic;
+    let mut sim = Sim::new(cfg).unwrap();
+    let start = sim.reset(&world, 0);
+    // Noetic's odom frame starts at the start pose: the estimate starts at zero yaw.
+    assert_eq!(start.odom.origin, start.pose);
+    let errors: Vec<f64> = (0..60)
+        .map(|_| {
+            let obs = sim.step(Twist::new(0.0, 0.4)).observation;
+            wrap_angle(obs.odom.pose.yaw - world_to_frame(&obs.odom.origin, &obs.pose).yaw)
+        })
+        .collect();
+    // The integrated yaw keeps the few milliradians its constant-velocity model lost on the ramp…
+    assert!(errors.iter().all(|e| e.abs() < 0.01), "{errors:?}");
+    // …but is predicted to each period's end: the 50 ms periods end 10 ms after every other
+    // filter cycle, and unpredicted those ticks would lag by 0.4 rad/s × 10 ms = 0.004 rad.
+    for (tick, pair) in errors[10..].windows(2).enumerate() {
+        assert!((pair[1] - pair[0]).abs() < 1e-4, "ticks {} and {}: {pair:?}", tick + 10, tick + 11);
+    }
 }
 
 #[test]

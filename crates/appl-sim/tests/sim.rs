@@ -219,4 +219,24 @@ fn bad_config_names_the_field() {
     let mut cfg = SimConfig::default();
     cfg.robot.max_linear_acceleration = -1.0;
     assert_eq!(Sim::new(cfg).err().unwrap().field, "robot.max_linear_acceleration");
+    // The Jackal physics' own fields.
+    let mut cfg = SimConfig::default();
+    cfg.skid_steer.icr_expansion = 0.9;
+    assert_eq!(Sim::new(cfg).err().unwrap().field, "skid_steer.icr_expansion");
+    let mut cfg = SimConfig::default();
+    cfg.robot.track = 0.0;
+    assert_eq!(Sim::new(cfg).err().unwrap().field, "robot.track");
+    let mut cfg = SimConfig::default();
+    cfg.ekf.process_noise[5] = f64::NAN;
+    assert_eq!(Sim::new(cfg).err().unwrap().field, "ekf.process_noise[5]");
+    let mut cfg = SimConfig::default();
+    cfg.ekf.rate_hz = 30.0;
+    assert_eq!(Sim::new(cfg).err().unwrap().field, "ekf.rate_hz");
+    let mut cfg = SimConfig::default();
+    cfg.actuation_noise.icr_offset_stddev = -0.01;
+    assert_eq!(Sim::new(cfg).err().unwrap().field, "actuation_noise.icr_offset_stddev");
+    // A unicycle read by the truth needs no track.
+    let mut cfg = SimConfig::with_physics(appl_sim::Physics::Ideal);
+    cfg.robot.track = 0.0;
+    assert!(Sim::new(cfg).is_ok());
 }

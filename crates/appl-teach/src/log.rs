@@ -40,6 +40,13 @@ pub struct Header {
     pub seed: u64,
     pub scale: FeedbackScale,
     pub library: Vec<ParamSet>,
+    /// The simulator's physics the session drives with (logs from before it was recorded: ideal).
+    #[serde(default = "ideal_physics")]
+    pub physics: appl_sim::Physics,
+}
+
+fn ideal_physics() -> appl_sim::Physics {
+    appl_sim::Physics::Ideal
 }
 
 /// Why a log cannot be used; names the file and line.

@@ -52,6 +52,7 @@ async fn start_server(dir: &Path, speed: f64) -> String {
         seed: 1,
         scale: FeedbackScale::default(),
         library: library.clone(),
+        physics: appl_sim::Physics::Jackal,
     };
     let log = SessionLog::create(dir, &header).unwrap();
     let cfg = SessionConfig {

@@ -186,6 +186,7 @@ fn a_resumed_log_gives_back_its_samples_and_counters_and_drops_a_cut_off_last_li
         seed: 5,
         scale: FeedbackScale::default(),
         library: cfg.library.clone(),
+        physics: appl_sim::Physics::Jackal,
     };
     let mut log = SessionLog::create(&dir, &header).unwrap();
     assert!(SessionLog::create(&dir, &header).is_err(), "a log is never overwritten");

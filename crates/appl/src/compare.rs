@@ -23,11 +23,13 @@ pub struct CompareArgs {
     pub json: bool,
 }
 
-/// Reads `appl run --json` lines; the summary line is skipped, anything else malformed is an
+/// Reads `appl run --json` lines: the method's name, its physics (one per file; lines without
+/// one are `ideal`) and the runs. The summary line is skipped, anything else malformed is an
 /// error naming the file and line.
-pub fn read_runs(path: &Path) -> Result<(String, Vec<RunTime>)> {
+pub fn read_runs(path: &Path) -> Result<(String, String, Vec<RunTime>)> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let (mut method, mut runs) = (String::new(), Vec::new());
+    let mut physics: Option<String> = None;
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let at = || format!("{} line {}", path.display(), i + 1);
         let v: serde_json::Value = serde_json::from_str(line).with_context(at)?;
@@ -41,12 +43,21 @@ pub fn read_runs(path: &Path) -> Result<(String, Vec<RunTime>)> {
         if method.is_empty() {
             method = v["method"].as_str().unwrap_or("?").to_string();
         }
+        let p = crate::episodes::stored_physics(&v);
+        match &physics {
+            None => physics = Some(p.to_string()),
+            Some(first) if first != p => {
+                bail!(
+                    "{}: driven with --physics {p}, earlier lines with --physics {first}; a file holds one physics",
+                    at()
+                )
+            }
+            Some(_) => {}
+        }
         runs.push(RunTime { world: world.to_string(), success, time_s });
     }
-    if runs.is_empty() {
-        bail!("{}: no runs", path.display());
-    }
-    Ok((method, runs))
+    let Some(physics) = physics else { bail!("{}: no runs", path.display()) };
+    Ok((method, physics, runs))
 }
 
 pub fn run(args: &CompareArgs) -> Result<()> {
@@ -56,8 +67,14 @@ pub fn run(args: &CompareArgs) -> Result<()> {
     if !(args.time_limit.is_finite() && args.time_limit > 0.0) {
         bail!("--time-limit is {}, expected a finite number > 0", args.time_limit);
     }
-    let (name_a, a) = read_runs(&args.method)?;
-    let (name_b, b) = read_runs(&args.baseline)?;
+    let (name_a, physics_a, a) = read_runs(&args.method)?;
+    let (name_b, physics_b, b) = read_runs(&args.baseline)?;
+    // Comparing physics is a legitimate experiment; it is named, never silent.
+    let (name_a, name_b) = if physics_a == physics_b {
+        (name_a, name_b)
+    } else {
+        (format!("{name_a} ({physics_a} physics)"), format!("{name_b} ({physics_b} physics)"))
+    };
     let c: Comparison = compare(&a, &b, args.time_limit, args.alpha).map_err(anyhow::Error::msg)?;
     if c.worlds.is_empty() {
         bail!("{} and {} share no world", args.method.display(), args.baseline.display());

@@ -68,6 +68,20 @@ pub fn teach_hyper(method: Method) -> Hyper {
     }
 }
 
+/// A session continues (or is trained from) in the physics it was driven with.
+pub fn same_session_physics(header: &Header, physics: crate::commands::PhysicsArg, dir: &Path) -> Result<()> {
+    let physics = appl_sim::Physics::from(physics);
+    if header.physics != physics {
+        bail!(
+            "{}: the session was driven with --physics {}, this run would use --physics {physics}; pass --physics {}",
+            dir.display(),
+            header.physics,
+            header.physics
+        );
+    }
+    Ok(())
+}
+
 pub fn teach(args: &TeachArgs) -> Result<()> {
     if !(appl_teach::protocol::SPEED_RANGE.0..=appl_teach::protocol::SPEED_RANGE.1).contains(&args.speed) {
         bail!("--speed {} is outside 0.25..=4", args.speed);
@@ -176,6 +190,7 @@ fn new_session(args: &TeachArgs) -> Result<Prepared> {
         seed: args.seed,
         scale: hyper.scale.clone(),
         library,
+        physics: args.stack.physics.into(),
     };
     let learner = hyper.learner(header.library.len(), args.seed)?;
     let log = SessionLog::create(&dir, &header)?;
@@ -192,6 +207,7 @@ fn resume_session(args: &TeachArgs, dir: &Path) -> Result<Prepared> {
         );
     }
     let mut header = recovered.header;
+    same_session_physics(&header, args.stack.physics, dir)?;
     if let Some(m) = &args.mode {
         header.mode = m.parse().map_err(anyhow::Error::msg).context("--mode")?;
     }

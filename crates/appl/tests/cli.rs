@@ -407,34 +407,19 @@ fn train_writes_a_model_curve_and_checkpoint_that_run_policy_deploys_and_resume_
     // A second `train` into the same directory refuses to overwrite; --resume continues.
     let again = appl(&["train", "--feedback", "60", "--world", "barn:0", "--out", out.to_str().unwrap(), "--quiet"]);
     assert!(!again.status.success() && stderr(&again).contains("--resume"), "{}", stderr(&again));
-    let resumed = appl(&[
-        "train",
-        "--feedback",
-        "100",
-        "--world",
-        "barn:0",
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--resume",
-    ]);
+    // `appl train` on barn:0 into `out` up to `feedback` signals, continuing its checkpoint.
+    let resume = |feedback: &str, extra: &[&str]| {
+        let mut args = vec!["train", "--feedback", feedback, "--world", "barn:0", "--out", out.to_str().unwrap()];
+        args.extend(["--quiet", "--resume"]);
+        args.extend(extra);
+        appl(&args)
+    };
+    let resumed = resume("100", &[]);
     assert!(resumed.status.success(), "{}", stderr(&resumed));
     let card: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("model.json")).unwrap()).unwrap();
     assert!(card["progress"]["feedback"].as_u64().unwrap() >= 100);
-    // A model continues in the tier it was trained in.
-    let other_tier = appl(&[
-        "train",
-        "--feedback",
-        "140",
-        "--world",
-        "barn:0",
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--resume",
-        "--tier",
-        "fast",
-    ]);
+    // A model continues in the tier it was trained in…
+    let other_tier = resume("140", &["--tier", "fast"]);
     assert!(
         !other_tier.status.success() && stderr(&other_tier).contains("trained in the faithful tier"),
         "{}",
@@ -442,19 +427,7 @@ fn train_writes_a_model_curve_and_checkpoint_that_run_policy_deploys_and_resume_
     );
     // …and in the physics it was trained with (the card says which).
     assert_eq!(card["physics"], "jackal");
-    let other_physics = appl(&[
-        "train",
-        "--feedback",
-        "140",
-        "--world",
-        "barn:0",
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--resume",
-        "--physics",
-        "ideal",
-    ]);
+    let other_physics = resume("140", &["--physics", "ideal"]);
     assert!(
         !other_physics.status.success() && stderr(&other_physics).contains("trained with --physics jackal"),
         "{}",
@@ -734,6 +707,16 @@ fn compare_counts_significantly_better_worlds_and_names_bad_lines() {
         "{}",
         stderr(&o)
     );
+    // Lines without `physics` are the ideal physics'; comparing two physics is named, mixing
+    // two in one file is refused.
+    let jackal: Vec<String> = slow.iter().map(|l| l.replacen('{', r#"{"physics":"jackal","#, 1)).collect();
+    std::fs::write(&b, jackal.join("\n")).unwrap();
+    let o = appl(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("fast (ideal physics) vs slow (jackal physics)"), "{}", stdout(&o));
+    std::fs::write(&b, [jackal[0].clone(), slow[1].clone()].join("\n")).unwrap();
+    let o = appl(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("b.jsonl line 2"), "{}", stderr(&o));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -755,7 +738,10 @@ fn train_from_session_retrains_offline_with_the_sessions_library_and_two_levels(
         lines.push(sample_line(1, i as f64 * 0.5, 3000, set, Some(if set == 1 { 1.5 } else { 0.5 })));
     }
     std::fs::write(dir.join("session.jsonl"), lines.join("\n") + "\n").unwrap();
+    // A header without `physics` predates it: the session was driven with the ideal physics.
     let o = appl(&["train", "--from-session", dir.to_str().unwrap(), "--updates", "200"]);
+    assert!(!o.status.success() && stderr(&o).contains("driven with --physics ideal"), "{}", stderr(&o));
+    let o = appl(&["train", "--from-session", dir.to_str().unwrap(), "--updates", "200", "--physics", "ideal"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("apple-disc-l2: 120 samples"), "{}", stdout(&o));
     let card: serde_json::Value =
@@ -763,6 +749,7 @@ fn train_from_session_retrains_offline_with_the_sessions_library_and_two_levels(
     assert_eq!(card["library"][1]["name"], "fast", "the session's library, not θ1…θ7");
     assert_eq!(card["hyper"]["levels"], serde_json::json!({"discrete": 2}));
     assert_eq!(card["worlds"], format!("session:{}", dir.display()));
+    assert_eq!(card["physics"], "ideal");
     // It deploys, and it learned that `fast` is the good set.
     let o = appl(&[
         "run",
@@ -777,7 +764,7 @@ fn train_from_session_retrains_offline_with_the_sessions_library_and_two_levels(
     let trace = std::fs::read_to_string(dir.join("t.json")).unwrap();
     assert!(trace.matches("\"fast\"").count() > trace.matches("\"theta1\"").count(), "mostly the good set");
     // A second retrain into the same place is refused; a directory without a log is named.
-    let o = appl(&["train", "--from-session", dir.to_str().unwrap()]);
+    let o = appl(&["train", "--from-session", dir.to_str().unwrap(), "--physics", "ideal"]);
     assert!(!o.status.success() && stderr(&o).contains("already holds a model"), "{}", stderr(&o));
     let o = appl(&["train", "--from-session", dir.join("offline").to_str().unwrap()]);
     assert!(!o.status.success() && stderr(&o).contains("session.jsonl"), "{}", stderr(&o));

@@ -236,7 +236,7 @@ fn ideal_physics_reproduces_the_published_default_runs() {
             ),
             "{world} run {run}"
         );
-        // serde_json parses floats to within one ulp, not exactly.
+        // A few ulps of slack: the stored value went through a text round trip.
         let stored = line["path_length_m"].as_f64().unwrap();
         assert!((r.path_length_m - stored).abs() <= 4.0 * f64::EPSILON * stored, "{world} run {run}");
     }

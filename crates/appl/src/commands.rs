@@ -175,8 +175,8 @@ fn parse_one_world(spec: &str) -> Result<World> {
     Ok(worlds.remove(0))
 }
 
-/// The built-in main job: Default DWA (θ1) through barn:0, outcome printed, drawing and trace in
-/// `appl-results/`.
+/// The built-in main job: the quick profile of the simulated study (`appl reproduce`), into
+/// `appl-results/reproduce-quick/`.
 pub fn main_job() -> Result<()> {
     crate::reproduce::reproduce(&crate::reproduce::ReproduceArgs {
         profile: crate::reproduce::Profile::Quick,
@@ -192,6 +192,7 @@ pub fn main_job() -> Result<()> {
         train_tier: TierArg::Faithful,
         deploy: DeployArg::Sample,
         physics: PhysicsArg::Jackal,
+        slurm: Default::default(),
     })
 }
 

@@ -155,3 +155,65 @@ fn reproduce_refuses_bad_plans_naming_the_flag() {
         assert!(text(&o).contains(expect), "{expect}: {}", text(&o));
     }
 }
+
+#[test]
+fn reproduce_slurm_dry_run_prints_every_job_and_refuses_bad_options() {
+    let dir = std::env::temp_dir().join(format!("appl-reproduce-slurm-dry-{}", std::process::id()));
+    let d = dir.to_str().unwrap();
+    let plan = ["reproduce", "--out", d, "--levels", "2,inf", "--worlds", "barn:250,barn:251", "--runs", "3"];
+    let with = |extra: &[&str]| {
+        let mut a = plan.to_vec();
+        a.extend(extra);
+        appl(&a)
+    };
+    let o = with(&[
+        "--slurm",
+        "--cpus-per-task",
+        "4",
+        "--shards",
+        "5",
+        "--partition",
+        "cpu",
+        "--time",
+        "1-12:00",
+        "--dry-run",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    // 6 models to train, one array of 5 shards, the report: 8 scripts.
+    assert!(out.contains("would submit the study in"), "{out}");
+    assert!(out.contains("as 8 Slurm jobs: 6 of 6 models to train, 42 test runs missing"), "{out}");
+    assert_eq!(out.matches("#!/bin/bash").count(), 8, "{out}");
+    assert_eq!(out.matches("#SBATCH --cpus-per-task=4\n").count(), 8, "{out}");
+    assert_eq!(out.matches("#SBATCH --partition=cpu\n").count(), 8, "{out}");
+    assert_eq!(out.matches("#SBATCH --time=1-12:00\n").count(), 8, "{out}");
+    assert!(out.contains("#SBATCH --array=0-4\n"), "{out}");
+    // Every value of the plan is spelled out for the jobs, threads = the job's CPUs.
+    assert!(out.contains("--levels 2,inf --apple-budget 1000 --appli-budget 1000 --applr-budget 2500 --worlds barn:250,barn:251 --runs 3 --seed 0 --threads 4 --train-tier faithful --deploy sample --physics jackal --slurm-stage train:apple-cont-linf\n"), "{out}");
+    assert!(out.contains("--slurm-stage runs:\"$SLURM_ARRAY_TASK_ID\"/5\n"), "{out}");
+    // The array waits for every trainer; the report for them and the array.
+    assert!(out.contains("--dependency=afterok:${APPL_TRAIN_APPLE_DISC_L2}:${APPL_TRAIN_APPLE_CONT_L2}:${APPL_TRAIN_APPLE_DISC_LINF}:${APPL_TRAIN_APPLE_CONT_LINF}:${APPL_TRAIN_APPLI}:${APPL_TRAIN_APPLR} --kill-on-invalid-dep=yes"), "{out}");
+    assert!(out.contains(":${APPL_TRAIN_APPLR}:${APPL_RUNS} --kill-on-invalid-dep=yes"), "{out}");
+    assert!(!dir.exists(), "a dry run writes nothing");
+
+    for (extra, expect) in [
+        (vec!["--slurm", "--dry-run"], "--slurm needs --cpus-per-task"),
+        (
+            vec!["--slurm", "--cpus-per-task", "2", "--threads", "3", "--dry-run"],
+            "--threads 3 and --cpus-per-task 2 differ",
+        ),
+        (vec!["--slurm", "--cpus-per-task", "0", "--dry-run"], "--cpus-per-task must be at least 1"),
+        (vec!["--slurm", "--cpus-per-task", "2", "--time", "2h", "--dry-run"], "--time 2h"),
+        (vec!["--slurm", "--cpus-per-task", "2", "--partition", "a b", "--dry-run"], "--partition \"a b\""),
+        (vec!["--slurm", "--cpus-per-task", "2", "--sbatch-option=qos", "--dry-run"], "starts with -"),
+        (vec!["--slurm", "--cpus-per-task", "2", "--shards", "0", "--dry-run"], "--shards must be between 1 and 1000"),
+        (vec!["--partition", "cpu"], "--slurm"),
+        (vec!["--slurm-stage", "runs:3/3"], "shard 3 of 3 does not exist"),
+        (vec!["--slurm-stage", "walk"], "expected train:MODEL or runs:I/N"),
+    ] {
+        let o = with(&extra);
+        assert!(!o.status.success(), "{extra:?}: {}", text(&o));
+        assert!(text(&o).contains(expect), "{extra:?}: {expect}: {}", text(&o));
+    }
+    assert!(!dir.exists(), "a refused plan writes nothing");
+}

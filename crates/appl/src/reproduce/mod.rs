@@ -9,6 +9,8 @@
 //! but runs.jsonl is written atomically; runs.jsonl is appended one whole line per run, and a
 //! line cut short by an interruption is removed on the next start.
 
+mod slurm;
+
 use crate::episodes::{Chooser, RunLine, Summary, run_one, run_seed};
 use crate::files::{with_atomic, write_atomic};
 use crate::train::TrainArgs;
@@ -28,6 +30,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+use slurm::{Shard, Stage};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -80,6 +84,8 @@ pub struct ReproduceArgs {
     /// the EKF estimate) or `ideal` (unicycle, true pose: the studies before issue 22).
     #[arg(long, value_enum, default_value = "jackal")]
     pub physics: crate::commands::PhysicsArg,
+    #[command(flatten)]
+    pub slurm: slurm::SlurmArgs,
 }
 
 /// Everything the study depends on (saved in summary.json).
@@ -106,7 +112,11 @@ pub struct Plan {
 
 impl Plan {
     fn new(args: &ReproduceArgs) -> Result<Plan> {
-        let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let threads = match args.slurm.slurm {
+            // Training's result depends on its thread count, so it is fixed when submitting.
+            true => args.slurm.cpus(args.threads)?,
+            false => args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        };
         if threads == 0 {
             bail!("--threads must be at least 1");
         }
@@ -154,6 +164,13 @@ impl Plan {
         Ok(plan)
     }
 
+    fn profile_name(&self) -> &'static str {
+        match self.profile {
+            Profile::Quick => "quick",
+            Profile::Paper => "paper",
+        }
+    }
+
     /// The models to train: (name, --method, --levels, budget).
     fn models(&self) -> Vec<(String, &'static str, String, u64)> {
         let mut m = Vec::new();
@@ -183,30 +200,87 @@ pub struct Trained {
 }
 
 pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
+    let stage = args.slurm.stage()?;
     let plan = Plan::new(args)?;
-    let train_tier = args.train_tier;
-    let profile = match plan.profile {
-        Profile::Quick => "quick",
-        Profile::Paper => "paper",
-    };
-    let dir = args.out.clone().unwrap_or_else(|| crate::default_results_dir().join(format!("reproduce-{profile}")));
+    let dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| crate::default_results_dir().join(format!("reproduce-{}", plan.profile_name())));
+    if args.slurm.slurm {
+        return slurm::submit(args, &plan, &dir);
+    }
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let started = Instant::now();
-    println!(
-        "reproducing the simulated study ({profile} profile) in {}: {} APPLE models × {} feedback, APPLI {} scans, APPLR {} steps, {} test runs per method",
-        dir.display(),
-        2 * plan.levels.len(),
-        plan.apple_budget,
-        plan.appli_budget,
-        plan.applr_budget,
-        plan.runs * plan.test_worlds.parse::<WorldSpec>()?.load()?.len() as u64
-    );
+    let study = Study { args, plan: &plan, dir: &dir };
+    match stage {
+        Stage::All => study.everything(),
+        Stage::Train(name) => {
+            let models = plan.models();
+            let i = models
+                .iter()
+                .position(|m| m.0 == name)
+                .with_context(|| format!("--slurm-stage train:{name}: this plan has no model {name}"))?;
+            study.train_model(i, &models)?;
+            Ok(())
+        }
+        Stage::Shard(shard) => {
+            let file = shard.file(&dir);
+            let mut done = read_runs(&dir.join("runs.jsonl"), &plan, Partial::Ignore)?;
+            done.extend(read_runs(&file, &plan, Partial::Cut)?);
+            study.test_runs(&mut done, Some(shard), &file)?;
+            Ok(())
+        }
+    }
+}
 
-    // Stage 1: models.
-    let mut trained = Vec::new();
-    let models = plan.models();
-    for (i, (name, method, levels, budget)) in models.iter().enumerate() {
-        let out = dir.join("models").join(name);
+/// One study directory and the plan it follows.
+struct Study<'a> {
+    args: &'a ReproduceArgs,
+    plan: &'a Plan,
+    dir: &'a Path,
+}
+
+/// Canonical order of a study's test jobs (method, world, run); a Slurm shard holds every
+/// job whose index in it is its number modulo the shard count.
+fn jobs(methods: usize, worlds: usize, runs: u64) -> impl Iterator<Item = (usize, usize, u64)> {
+    (0..methods).flat_map(move |m| (0..worlds).flat_map(move |w| (0..runs).map(move |r| (m, w, r))))
+}
+
+impl Study<'_> {
+    /// The whole study, as `appl reproduce` without `--slurm` runs it: train what is not
+    /// trained, merge finished Slurm shards, run what is not run, then test, draw and report.
+    fn everything(&self) -> Result<()> {
+        let (plan, dir) = (self.plan, self.dir);
+        let started = Instant::now();
+        println!(
+            "reproducing the simulated study ({} profile) in {}: {} APPLE models × {} feedback, APPLI {} scans, APPLR {} steps, {} test runs per method",
+            plan.profile_name(),
+            dir.display(),
+            2 * plan.levels.len(),
+            plan.apple_budget,
+            plan.appli_budget,
+            plan.applr_budget,
+            plan.runs * plan.test_worlds.parse::<WorldSpec>()?.load()?.len() as u64
+        );
+
+        // Stage 1: models.
+        let models = plan.models();
+        let trained = (0..models.len()).map(|i| self.train_model(i, &models)).collect::<Result<Vec<_>>>()?;
+
+        // Stage 2: runs.
+        let runs_file = dir.join("runs.jsonl");
+        merge_shards(dir, plan)?;
+        let mut done = read_runs(&runs_file, plan, Partial::Cut)?;
+        let runs_started = Instant::now();
+        self.test_runs(&mut done, None, &runs_file)?;
+        let runs_wall_s = runs_started.elapsed().as_secs_f64();
+        self.conclude(&trained, &done, started, runs_wall_s)
+    }
+
+    /// Trains model `i` of `models` to its budget unless its checkpoint has it already.
+    fn train_model(&self, i: usize, models: &[(String, &'static str, String, u64)]) -> Result<Trained> {
+        let (plan, args) = (self.plan, self.args);
+        let (name, method, levels, budget) = &models[i];
+        let out = self.dir.join("models").join(name);
         let card_file = out.join("model.json");
         let done = card_file.exists().then(|| checkpoint::load(&card_file)).transpose()?;
         if let Some(l) = &done {
@@ -221,8 +295,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
                 models.len(),
                 l.card.progress.feedback
             );
-            trained.push(trained_of(name, *budget, l, false));
-            continue;
+            return Ok(trained_of(name, *budget, l, false));
         }
         println!(
             "[{}/{}] {name}: training to {budget}{}",
@@ -242,7 +315,11 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             threads: Some(plan.threads),
             resume: done.is_some(),
             checkpoint_every: None,
-            stack: crate::commands::StackArgs { tier: Some(train_tier), physics: args.physics, ..Default::default() },
+            stack: crate::commands::StackArgs {
+                tier: Some(args.train_tier),
+                physics: args.physics,
+                ..Default::default()
+            },
             quiet: false,
             from_samples: None,
             from_session: None,
@@ -250,44 +327,68 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         };
         crate::train::train(&train_args).with_context(|| format!("training {name}"))?;
         let l = checkpoint::load(&card_file)?;
-        trained.push(trained_of(name, *budget, &l, true));
+        Ok(trained_of(name, *budget, &l, true))
     }
 
-    // Stage 2: runs.
-    let worlds = plan.test_worlds.parse::<WorldSpec>()?.load()?;
-    let runs_file = dir.join("runs.jsonl");
-    let mut done = read_runs(&runs_file, plan.deploy, plan.physics)?;
-    let mut methods: Vec<(String, Chooser)> = vec![("theta1".into(), Chooser::Fixed(ParamSet::default_dwa()))];
-    for (name, ..) in &models {
-        methods.push((name.clone(), Chooser::load_policy(&dir.join("models").join(name), args.deploy.into())?));
-    }
-    let mut file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&runs_file)
-        .with_context(|| format!("cannot open {}", runs_file.display()))?;
-    let sim = crate::commands::sim_config(args.physics, crate::commands::Switch::On);
-    let nav = NavConfig::default();
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(plan.threads).build()?;
-    // One pass over every method's missing runs, so no core idles between methods.
-    let todo: Vec<(usize, usize, u64)> = (0..methods.len())
-        .flat_map(|m| (0..worlds.len()).flat_map(move |w| (0..plan.runs).map(move |r| (m, w, r))))
-        .filter(|&(m, w, r)| !done.contains_key(&(methods[m].0.clone(), worlds[w].name.clone(), r)))
-        .collect();
-    let total = (methods.len() * worlds.len()) as u64 * plan.runs;
-    let runs_started = Instant::now();
-    if todo.is_empty() {
-        println!("runs: all {total} done, skipping");
-    } else {
-        println!(
-            "runs: {} to do of {total} ({} methods × {} worlds × {} runs)",
-            todo.len(),
-            methods.len(),
-            worlds.len(),
-            plan.runs
-        );
-        let bar = crate::train::progress_bar(false, total, "runs");
-        bar.set_position(total - todo.len() as u64);
+    /// Runs the test jobs missing from `done` — all of them, or those of one Slurm shard —
+    /// appending one whole line per run to `out` and recording it in `done`.
+    fn test_runs(&self, done: &mut Runs, shard: Option<Shard>, out: &Path) -> Result<()> {
+        let (plan, args) = (self.plan, self.args);
+        let models = plan.models();
+        let worlds = plan.test_worlds.parse::<WorldSpec>()?.load()?;
+        let mut methods: Vec<(String, Chooser)> = vec![("theta1".into(), Chooser::Fixed(ParamSet::default_dwa()))];
+        for (name, _, _, budget) in &models {
+            let dir = self.dir.join("models").join(name);
+            if shard.is_some() {
+                // A shard runs after the training jobs: a short model means one of them failed.
+                let card = checkpoint::load(&dir.join("model.json")).with_context(|| format!("model {name}"))?.card;
+                if card.progress.feedback < *budget {
+                    bail!(
+                        "model {name} has {} of its {budget}: its training job has not finished",
+                        card.progress.feedback
+                    );
+                }
+            }
+            methods.push((name.clone(), Chooser::load_policy(&dir, args.deploy.into())?));
+        }
+        let sim = crate::commands::sim_config(args.physics, crate::commands::Switch::On);
+        let nav = NavConfig::default();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(plan.threads).build()?;
+        // One pass over every method's missing runs, so no core idles between methods.
+        let mine: Vec<(usize, usize, u64)> = jobs(methods.len(), worlds.len(), plan.runs)
+            .enumerate()
+            .filter(|(k, _)| shard.is_none_or(|s| s.holds(*k)))
+            .map(|(_, j)| j)
+            .collect();
+        let todo: Vec<(usize, usize, u64)> = mine
+            .iter()
+            .copied()
+            .filter(|&(m, w, r)| !done.contains_key(&(methods[m].0.clone(), worlds[w].name.clone(), r)))
+            .collect();
+        let scope = match shard {
+            Some(s) => format!(
+                "shard {} of {} ({} of the {} jobs)",
+                s.index,
+                s.of,
+                mine.len(),
+                (methods.len() * worlds.len()) as u64 * plan.runs
+            ),
+            None => format!("{} methods × {} worlds × {} runs", methods.len(), worlds.len(), plan.runs),
+        };
+        if todo.is_empty() {
+            println!("runs: all {} done, skipping ({scope})", mine.len());
+            return Ok(());
+        }
+        println!("runs: {} to do of {} ({scope})", todo.len(), mine.len());
+        if let Some(parent) = out.parent() {
+            std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
+        }
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(out)
+            .with_context(|| format!("cannot open {}", out.display()))?;
+        let bar = crate::train::progress_bar(false, todo.len() as u64, "runs");
         let (tx, rx) = std::sync::mpsc::channel::<Result<RunLine>>();
         let mut failure = None;
         std::thread::scope(|scope| {
@@ -326,63 +427,68 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         });
         bar.finish();
         file.sync_data().ok();
-        if let Some(e) = failure {
-            return Err(e);
-        }
+        failure.map_or(Ok(()), Err)
     }
-    let runs_wall_s = runs_started.elapsed().as_secs_f64();
 
-    // Stage 3: statistics, figure, report.
-    let wanted: BTreeSet<String> = worlds.iter().map(|w| w.name.clone()).collect();
-    let by_method = |m: &str| -> Vec<RunTime> {
-        done.iter()
-            .filter(|((method, world, r), _)| method == m && wanted.contains(world) && *r < plan.runs)
-            .map(|((_, world, _), v)| RunTime {
-                world: world.clone(),
-                success: v.record.success,
-                time_s: v.record.time_s,
-            })
-            .collect()
-    };
-    let mut comparisons: BTreeMap<(String, String), Comparison> = BTreeMap::new();
-    for (a, b) in claims::pairs(&plan.levels) {
-        let c = compare(&by_method(&a), &by_method(&b), plan.time_limit_s, plan.alpha).map_err(anyhow::Error::msg)?;
-        comparisons.insert((a, b), c);
+    /// Stage 3: statistics, figure, report.
+    fn conclude(&self, trained: &[Trained], done: &Runs, started: Instant, runs_wall_s: f64) -> Result<()> {
+        let (plan, dir) = (self.plan, self.dir);
+        let worlds = plan.test_worlds.parse::<WorldSpec>()?.load()?;
+        let methods: Vec<String> =
+            std::iter::once("theta1".to_string()).chain(plan.models().into_iter().map(|m| m.0)).collect();
+        let wanted: BTreeSet<String> = worlds.iter().map(|w| w.name.clone()).collect();
+        let by_method = |m: &str| -> Vec<RunTime> {
+            done.iter()
+                .filter(|((method, world, r), _)| method == m && wanted.contains(world) && *r < plan.runs)
+                .map(|((_, world, _), v)| RunTime {
+                    world: world.clone(),
+                    success: v.record.success,
+                    time_s: v.record.time_s,
+                })
+                .collect()
+        };
+        let mut comparisons: BTreeMap<(String, String), Comparison> = BTreeMap::new();
+        for (a, b) in claims::pairs(&plan.levels) {
+            let c =
+                compare(&by_method(&a), &by_method(&b), plan.time_limit_s, plan.alpha).map_err(anyhow::Error::msg)?;
+            comparisons.insert((a, b), c);
+        }
+        let get = |a: &str, b: &str| {
+            comparisons.get(&(a.to_string(), b.to_string())).cloned().filter(|c| !c.worlds.is_empty())
+        };
+        let switches = |m: &str, w: &str| mean_switches(done, m, |x| x == w, plan.runs);
+        let checks = claims::check(&plan.levels, &get, &switches);
+        let summaries: Vec<Summary> = methods.iter().map(|m| summary_of(m, done, &wanted, plan.runs)).collect();
+        let switches_per_run: Vec<Option<f64>> =
+            methods.iter().map(|m| mean_switches(done, m, |w| wanted.contains(w), plan.runs)).collect();
+        let figure = fig3(plan, &get);
+        for ext in ["png", "svg"] {
+            let path = dir.join(format!("figure3.{ext}"));
+            with_atomic(&path, |tmp| appl_render::bars_to_file(&figure, tmp).map_err(Into::into))?;
+        }
+        let wall_s = started.elapsed().as_secs_f64();
+        let summary = serde_json::json!({
+            "plan": plan,
+            "models": trained,
+            "methods": summaries,
+            "runs_wall_s_this_invocation": runs_wall_s,
+            "comparisons": comparisons.iter().map(|((a, b), c)| serde_json::json!({"method": a, "baseline": b, "better": c.better, "worse": c.worse, "worlds": c.worlds})).collect::<Vec<_>>(),
+            "claims": checks,
+            "wall_s_this_invocation": wall_s,
+        });
+        write_atomic(&dir.join("summary.json"), &serde_json::to_vec_pretty(&summary)?)?;
+        let rows: Vec<(&Summary, Option<f64>)> = summaries.iter().zip(switches_per_run).collect();
+        let report = report(plan, trained, &rows, &get, &checks, runs_wall_s, wall_s);
+        write_atomic(&dir.join("report.md"), report.as_bytes())?;
+        let reproduced = checks.iter().filter(|c| c.verdict == ClaimVerdict::Reproduced).count();
+        println!(
+            "done in {:.1} min: {reproduced} of {} claims reproduced; report: {}",
+            wall_s / 60.0,
+            checks.len(),
+            dir.join("report.md").display()
+        );
+        Ok(())
     }
-    let get =
-        |a: &str, b: &str| comparisons.get(&(a.to_string(), b.to_string())).cloned().filter(|c| !c.worlds.is_empty());
-    let switches = |m: &str, w: &str| mean_switches(&done, m, |x| x == w, plan.runs);
-    let checks = claims::check(&plan.levels, &get, &switches);
-    let summaries: Vec<Summary> = methods.iter().map(|(m, _)| summary_of(m, &done, &wanted, plan.runs)).collect();
-    let switches_per_run: Vec<Option<f64>> =
-        methods.iter().map(|(m, _)| mean_switches(&done, m, |w| wanted.contains(w), plan.runs)).collect();
-    let figure = fig3(&plan, &get);
-    for ext in ["png", "svg"] {
-        let path = dir.join(format!("figure3.{ext}"));
-        with_atomic(&path, |tmp| appl_render::bars_to_file(&figure, tmp).map_err(Into::into))?;
-    }
-    let wall_s = started.elapsed().as_secs_f64();
-    let summary = serde_json::json!({
-        "plan": plan,
-        "models": trained,
-        "methods": summaries,
-        "runs_wall_s_this_invocation": runs_wall_s,
-        "comparisons": comparisons.iter().map(|((a, b), c)| serde_json::json!({"method": a, "baseline": b, "better": c.better, "worse": c.worse, "worlds": c.worlds})).collect::<Vec<_>>(),
-        "claims": checks,
-        "wall_s_this_invocation": wall_s,
-    });
-    write_atomic(&dir.join("summary.json"), &serde_json::to_vec_pretty(&summary)?)?;
-    let rows: Vec<(&Summary, Option<f64>)> = summaries.iter().zip(switches_per_run).collect();
-    let report = report(&plan, &trained, &rows, &get, &checks, runs_wall_s, wall_s);
-    write_atomic(&dir.join("report.md"), report.as_bytes())?;
-    let reproduced = checks.iter().filter(|c| c.verdict == ClaimVerdict::Reproduced).count();
-    println!(
-        "done in {:.1} min: {reproduced} of {} claims reproduced; report: {}",
-        wall_s / 60.0,
-        checks.len(),
-        dir.join("report.md").display()
-    );
-    Ok(())
 }
 
 fn trained_of(name: &str, budget: u64, l: &checkpoint::Loaded, now: bool) -> Trained {
@@ -406,17 +512,35 @@ struct StoredRun {
     plan_switches: Option<u64>,
 }
 
-type Runs = BTreeMap<(String, String, u64), StoredRun>;
+/// A test run's identity: (method, world, run).
+type RunKey = (String, String, u64);
 
-/// The runs already in `runs.jsonl`; a partial last line (an interrupted write) is cut off.
-/// The test runs stored in `path`. Continuous APPLE's lines must have been deployed in
-/// `deploy` (lines from before `--deploy` existed were deployed by the mean), and every line
-/// driven with `physics` (lines from before `--physics` existed: `ideal`).
-fn read_runs(path: &Path, deploy: &str, physics: &str) -> Result<Runs> {
-    let mut runs = Runs::new();
+type Runs = BTreeMap<RunKey, StoredRun>;
+
+/// What to do with a partial last line (a write cut short by an interruption).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Partial {
+    /// Remove it from the file: only for a file this process alone writes.
+    Cut,
+    /// Leave the file alone and skip it: another job may be writing the file right now.
+    Ignore,
+}
+
+/// The test runs stored in `path` (none if it does not exist). Continuous APPLE's lines must
+/// have been deployed as the plan deploys (lines from before `--deploy` existed were deployed
+/// by the mean), and every line driven with its physics (lines from before `--physics`
+/// existed: `ideal`).
+fn read_runs(path: &Path, plan: &Plan, partial: Partial) -> Result<Runs> {
+    Ok(read_run_lines(path, plan, partial)?.into_iter().map(|(key, run, _)| (key, run)).collect())
+}
+
+/// `read_runs`, keeping each line's text.
+fn read_run_lines(path: &Path, plan: &Plan, partial: Partial) -> Result<Vec<(RunKey, StoredRun, String)>> {
+    let (deploy, physics) = (plan.deploy, plan.physics);
+    let mut runs = Vec::new();
     let Ok(bytes) = std::fs::read(path) else { return Ok(runs) };
     let whole = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-    if whole < bytes.len() {
+    if whole < bytes.len() && partial == Partial::Cut {
         eprintln!(
             "note: {}: removing a partial last line ({} bytes) left by an interruption",
             path.display(),
@@ -449,9 +573,76 @@ fn read_runs(path: &Path, deploy: &str, physics: &str) -> Result<Runs> {
             }
         }
         let record: EpisodeRecord = serde_json::from_value(v).with_context(at)?;
-        runs.insert((method, record.world.clone(), run), StoredRun { record, plan_switches });
+        let key = (method, record.world.clone(), run);
+        runs.push((key, StoredRun { record, plan_switches }, line.to_string()));
     }
     Ok(runs)
+}
+
+/// The files finished (or interrupted) Slurm shards wrote their runs to.
+fn shard_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let shards = dir.join(slurm::SHARDS);
+    let Ok(entries) = std::fs::read_dir(&shards) else { return Ok(Vec::new()) };
+    let mut files = Vec::new();
+    for e in entries {
+        let path = e.with_context(|| format!("cannot list {}", shards.display()))?.path();
+        if path.extension().is_some_and(|x| x == "jsonl") {
+            files.push(path);
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
+/// Every run done so far, in runs.jsonl and in Slurm shards, touching no file (jobs may be
+/// writing them).
+fn runs_so_far(dir: &Path, plan: &Plan) -> Result<Runs> {
+    let mut done = read_runs(&dir.join("runs.jsonl"), plan, Partial::Ignore)?;
+    for f in shard_files(dir)? {
+        done.extend(read_runs(&f, plan, Partial::Ignore)?);
+    }
+    Ok(done)
+}
+
+/// Appends the Slurm shards' runs that runs.jsonl lacks to it, line for line, then removes the
+/// shard files. An interruption loses nothing: the shards go only once their lines are synced,
+/// and a second merge skips the lines already moved.
+fn merge_shards(dir: &Path, plan: &Plan) -> Result<()> {
+    let files = shard_files(dir)?;
+    if files.is_empty() {
+        return Ok(());
+    }
+    let runs_file = dir.join("runs.jsonl");
+    let mut have = read_runs(&runs_file, plan, Partial::Cut)?;
+    let mut text = String::new();
+    for f in &files {
+        for (key, run, line) in read_run_lines(f, plan, Partial::Cut)? {
+            if let std::collections::btree_map::Entry::Vacant(e) = have.entry(key) {
+                e.insert(run);
+                text += &line;
+                text.push('\n');
+            }
+        }
+    }
+    let mut out = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&runs_file)
+        .with_context(|| format!("cannot open {}", runs_file.display()))?;
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.sync_data())
+        .with_context(|| format!("cannot append to {}", runs_file.display()))?;
+    for f in &files {
+        std::fs::remove_file(f).with_context(|| format!("cannot remove {}", f.display()))?;
+    }
+    let _ = std::fs::remove_dir(dir.join(slurm::SHARDS));
+    println!(
+        "runs: merged {} runs from {} Slurm shard files into {}",
+        text.lines().count(),
+        files.len(),
+        runs_file.display()
+    );
+    Ok(())
 }
 
 /// Mean global path switches per run of `method` over the worlds `keep` accepts (runs below
@@ -524,10 +715,7 @@ fn report(
     wall_s: f64,
 ) -> String {
     let mut r = String::new();
-    let profile = match plan.profile {
-        Profile::Quick => "quick",
-        Profile::Paper => "paper",
-    };
+    let profile = plan.profile_name();
     r += "# Reproducing APPLE's simulated study\n\n";
     r += "Wang, Xiao, Warnell, Stone, *APPLE: Adaptive Planner Parameter Learning from Evaluative Feedback*, RA-L 2021, section \"Simulated Experiments\" and Fig. 3, re-run with `appl reproduce`.\n\n";
     r += "## What was run\n\n";

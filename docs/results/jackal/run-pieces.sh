@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Re-measures a fixed parameter set on the 300 BARN worlds × 10 runs with the Jackal physics,
-# in pieces of 25 worlds (test worlds first) that can be interrupted and resumed: a piece is
+# in pieces of 25 worlds (barn:250..299 first) that can be interrupted and resumed: a piece is
 # kept only once complete (written to .part, renamed when its 250 runs are in).
 #   docs/results/jackal/run-pieces.sh PARAMS [THREADS]      e.g. theta1 2
 set -euo pipefail

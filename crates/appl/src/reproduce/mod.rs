@@ -128,9 +128,10 @@ impl Plan {
             bail!("--levels {}: a resolution is listed twice", args.levels);
         }
         let (apple, appli, applr, worlds, runs) = match args.profile {
-            // Test worlds: every sixth of the 50 (250, 256, …, 292).
+            // Every seventh of the 50 test worlds (barn::TEST_WORLDS[0, 7, …, 49]). Until
+            // 2026-12-16 this was barn:250, 256, …, 292, six of them training worlds.
             Profile::Quick => {
-                (1_000, 1_000, 2_500, "barn:250,barn:256,barn:262,barn:268,barn:274,barn:280,barn:286,barn:292", 2)
+                (1_000, 1_000, 2_500, "barn:0,barn:47,barn:88,barn:129,barn:168,barn:214,barn:256,barn:294", 2)
             }
             Profile::Paper => (2_500_000, 15_000, 2_500_000, "barn:test", 20),
         };
@@ -223,9 +224,11 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             Ok(())
         }
         Stage::Shard(shard) => {
+            // Its own file first (this task alone writes it, so a partial line is cut), then
+            // everything else read-only: runs another submission's shards already made count.
             let file = shard.file(&dir);
-            let mut done = read_runs(&dir.join("runs.jsonl"), &plan, Partial::Ignore)?;
-            done.extend(read_runs(&file, &plan, Partial::Cut)?);
+            read_runs(&file, &plan, Partial::Cut)?;
+            let mut done = runs_so_far(&dir, &plan)?;
             study.test_runs(&mut done, Some(shard), &file)?;
             Ok(())
         }
@@ -829,4 +832,30 @@ fn report(
     }
     r += "\n## Files\n\n- `runs.jsonl`: every test run (method, world, run, seed, outcome, time, path length, BARN score, planner counters).\n- `summary.json`: the plan, training counters, per-method aggregates, every per-world comparison and the claims.\n- `figure3.png` / `.svg`: the figure above. `models/*/`: each model (`appl run --policy DIR` deploys it) with its learning curve.\n";
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: ReproduceArgs,
+    }
+
+    #[test]
+    fn every_profile_evaluates_on_test_worlds_only() {
+        for profile in ["quick", "paper"] {
+            let cli = Cli::parse_from(["reproduce", "--profile", profile, "--threads", "1"]);
+            let plan = Plan::new(&cli.args).unwrap();
+            let worlds = plan.test_worlds.parse::<WorldSpec>().unwrap().load().unwrap();
+            assert!(!worlds.is_empty());
+            for w in &worlds {
+                let i: usize = w.name.trim_start_matches("barn:").parse().unwrap();
+                assert!(appl_world::barn::TEST_WORLDS.contains(&i), "{profile}: {} is a training world", w.name);
+            }
+        }
+    }
 }

@@ -207,6 +207,12 @@ fn reproduce_slurm_dry_run_prints_every_job_and_refuses_bad_options() {
         (vec!["--slurm", "--cpus-per-task", "2", "--partition", "a b", "--dry-run"], "--partition \"a b\""),
         (vec!["--slurm", "--cpus-per-task", "2", "--sbatch-option=qos", "--dry-run"], "starts with -"),
         (vec!["--slurm", "--cpus-per-task", "2", "--shards", "0", "--dry-run"], "--shards must be between 1 and 1000"),
+        (
+            vec!["--slurm", "--cpus-per-task", "2", "--sbatch-option=--cpus-per-task=64", "--dry-run"],
+            "appl sets this option itself",
+        ),
+        (vec!["--slurm", "--cpus-per-task", "2", "--sbatch-option=-c8", "--dry-run"], "appl sets this option itself"),
+        (vec!["--slurm", "--threads", "0", "--dry-run"], "--threads must be at least 1"),
         (vec!["--partition", "cpu"], "--slurm"),
         (vec!["--slurm-stage", "runs:3/3"], "shard 3 of 3 does not exist"),
         (vec!["--slurm-stage", "walk"], "expected train:MODEL or runs:I/N"),
@@ -215,5 +221,8 @@ fn reproduce_slurm_dry_run_prints_every_job_and_refuses_bad_options() {
         assert!(!o.status.success(), "{extra:?}: {}", text(&o));
         assert!(text(&o).contains(expect), "{extra:?}: {expect}: {}", text(&o));
     }
+    let o = appl(&["reproduce", "--out", d, "--worlds", "barn:42,barn:42"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("--worlds barn:42,barn:42: a world is listed twice"), "{}", text(&o));
     assert!(!dir.exists(), "a refused plan writes nothing");
 }

@@ -38,12 +38,17 @@ fn text(o: &Output) -> String {
     format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
 }
 
-fn found(program: &str) -> bool {
-    Command::new("sh")
-        .args(["-c", &format!("command -v {program}")])
-        .stdout(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success())
+/// `program` on PATH, or in /usr/sbin or /sbin where Debian puts the daemons.
+fn program(name: &str) -> Option<PathBuf> {
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    std::env::split_paths(&path)
+        .chain([PathBuf::from("/usr/sbin"), PathBuf::from("/sbin")])
+        .map(|d| d.join(name))
+        .find(|p| p.is_file())
+}
+
+fn found(name: &str) -> bool {
+    program(name).is_some()
 }
 
 /// Why this machine cannot run the test, if it cannot.
@@ -108,14 +113,14 @@ impl Cluster {
             ),
         )
         .unwrap();
-        let spawn = |program: &str, args: &[String]| {
-            Command::new(program)
+        let spawn = |name: &str, args: &[String]| {
+            Command::new(program(name).unwrap_or_else(|| PathBuf::from(name)))
                 .args(args)
                 .env("SLURM_CONF", &conf)
                 .stdout(Stdio::null())
                 .stderr(Stdio::null())
                 .spawn()
-                .unwrap_or_else(|e| panic!("cannot start {program}: {e}"))
+                .unwrap_or_else(|e| panic!("cannot start {name}: {e}"))
         };
         let mut cluster = Cluster { dir: dir.clone(), conf: conf.clone(), daemons: Vec::new() };
         let s = |p: &str| format!("{d}/{p}");
@@ -279,4 +284,23 @@ fn a_study_through_slurm_equals_the_local_study_and_resumes() {
     assert!(text(&o).contains("as 2 Slurm jobs: 0 of 4 models to train, 6 test runs missing"), "{}", text(&o));
     assert_eq!(sorted_lines(&slurm_dir.join("runs.jsonl")), runs);
     assert_eq!(results_part(&slurm_dir), results_part(&local_dir));
+
+    // A failing job cancels the jobs that wait for it, and --wait says so and fails. Here a
+    // file stands where one model's directory must be created.
+    let failing = cluster.dir.join("study-failing");
+    std::fs::create_dir_all(failing.join("models")).unwrap();
+    std::fs::write(failing.join("models/apple-disc-l2"), "not a directory").unwrap();
+    let o = cluster.appl(&failing, &submit);
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("ended CANCELLED: a job it waits for failed"), "{}", text(&o));
+    assert!(!failing.join("report.md").exists());
+    // Its other training jobs were not waiting for anything: cancel them before the cluster stops.
+    let ids = std::fs::read_to_string(failing.join("slurm/submitted")).unwrap();
+    let ids: Vec<&str> = ids.lines().collect();
+    assert_eq!(ids.len(), 6, "{ids:?}");
+    cluster.slurm("scancel", &ids);
+    cluster.wait_for(
+        || String::from_utf8_lossy(&cluster.slurm("squeue", &["-h"]).stdout).trim().is_empty(),
+        "an empty queue",
+    );
 }

@@ -124,6 +124,13 @@ impl Plan {
         for l in &levels {
             l.parse::<appl_learn::feedback::Levels>().map_err(anyhow::Error::msg).context("--levels")?;
         }
+        if let Some(spec) = &args.worlds {
+            let worlds = spec.parse::<WorldSpec>().context("--worlds")?.load().context("--worlds")?;
+            let names: BTreeSet<&str> = worlds.iter().map(|w| w.name.as_str()).collect();
+            if names.len() != worlds.len() {
+                bail!("--worlds {spec}: a world is listed twice");
+            }
+        }
         if levels.iter().collect::<BTreeSet<_>>().len() != levels.len() {
             bail!("--levels {}: a resolution is listed twice", args.levels);
         }
@@ -224,11 +231,18 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             Ok(())
         }
         Stage::Shard(shard) => {
-            // Its own file first (this task alone writes it, so a partial line is cut), then
-            // everything else read-only: runs another submission's shards already made count.
+            // Its own file (this task alone writes it, so a partial line is cut), runs.jsonl, and
+            // the shards of submissions with another shard count, read-only; this submission's
+            // other shards hold other jobs by construction (and may be mid-write).
             let file = shard.file(&dir);
-            read_runs(&file, &plan, Partial::Cut)?;
-            let mut done = runs_so_far(&dir, &plan)?;
+            let mut done = read_runs(&file, &plan, Partial::Cut)?;
+            done.extend(read_runs(&dir.join("runs.jsonl"), &plan, Partial::Ignore)?);
+            let same_count = format!("-of-{}.jsonl", shard.of);
+            for f in shard_files(&dir)? {
+                if !f.to_string_lossy().ends_with(&same_count) {
+                    done.extend(read_runs(&f, &plan, Partial::Ignore)?);
+                }
+            }
             study.test_runs(&mut done, Some(shard), &file)?;
             Ok(())
         }
@@ -411,6 +425,11 @@ impl Study<'_> {
                 })
             });
             for line in rx {
+                // After a failed write nothing more is appended: the cut-off line stays the
+                // file's last, which the next reader removes.
+                if failure.is_some() {
+                    continue;
+                }
                 match line.and_then(|l| {
                     let text = serde_json::to_string(&l)?;
                     file.write_all(format!("{text}\n").as_bytes())?;
@@ -429,8 +448,11 @@ impl Study<'_> {
             }
         });
         bar.finish();
-        file.sync_data().ok();
-        failure.map_or(Ok(()), Err)
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        // Network filesystems may report a failed write only here.
+        file.sync_data().with_context(|| format!("cannot write {}", out.display()))
     }
 
     /// Stage 3: statistics, figure, report.

@@ -24,6 +24,8 @@ use std::process::Command;
 
 /// Where a study's Slurm shards write their runs, relative to its directory.
 pub const SHARDS: &str = "slurm/shards";
+/// The job ids of the study's last submission, relative to its directory.
+const SUBMITTED: &str = "slurm/submitted";
 
 /// `--slurm` and its options.
 #[derive(Args, Clone, Debug, Default)]
@@ -58,7 +60,7 @@ pub struct SlurmArgs {
     /// Print the sbatch scripts and how each would be submitted; write and submit nothing.
     #[arg(long, requires = "slurm")]
     pub dry_run: bool,
-    /// After submitting, wait until the report job has finished (sbatch --wait).
+    /// After submitting, wait until the report job has ended; fails unless it completed.
     #[arg(long, requires = "slurm")]
     pub wait: bool,
     /// Inside a Slurm job: the part of the study this job does.
@@ -122,7 +124,7 @@ impl SlurmArgs {
             }
         };
         if cpus == 0 {
-            bail!("--cpus-per-task must be at least 1");
+            bail!("{} must be at least 1", if self.cpus_per_task.is_some() { "--cpus-per-task" } else { "--threads" });
         }
         Ok(cpus)
     }
@@ -150,6 +152,28 @@ impl SlurmArgs {
             if !o.starts_with('-') {
                 bail!("--sbatch-option {o}: an sbatch option starts with - (e.g. --qos=long)");
             }
+            // Options the study's jobs depend on are set by appl itself.
+            const OWN: [&str; 13] = [
+                "--cpus-per-task",
+                "--array",
+                "--output",
+                "--error",
+                "--job-name",
+                "--dependency",
+                "--ntasks",
+                "--nodes",
+                "--wait",
+                "--hold",
+                "--parsable",
+                "--kill-on-invalid-dep",
+                "--open-mode",
+            ];
+            let name = o.split('=').next().unwrap_or(o);
+            let short = !o.starts_with("--")
+                && ["-c", "-a", "-o", "-e", "-J", "-d", "-n", "-N", "-W", "-H"].iter().any(|f| o.starts_with(f));
+            if OWN.contains(&name) || short {
+                bail!("--sbatch-option {o}: appl sets this option itself (--cpus-per-task has its own flag)");
+            }
             lines.push(o.clone());
         }
         Ok(lines)
@@ -165,6 +189,9 @@ fn plain(flag: &str, v: &str) -> Result<()> {
 
 /// Checks Slurm's time formats: minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM, D-HH:MM:SS.
 fn slurm_time(t: &str) -> Result<()> {
+    if ["UNLIMITED", "INFINITE"].contains(&t.to_ascii_uppercase().as_str()) {
+        return Ok(());
+    }
     let number = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
     let (days, rest) = match t.split_once('-') {
         Some((d, rest)) => (Some(d), rest),
@@ -197,8 +224,10 @@ pub fn submit(args: &ReproduceArgs, plan: &Plan, dir: &Path) -> Result<()> {
     let common = opts.common_lines(plan.threads)?;
     let dir = std::path::absolute(dir).with_context(|| format!("--out {}", dir.display()))?;
     let appl = std::env::current_exe().context("cannot find the appl executable")?;
-    for (what, p) in [("--out", &dir), ("the appl executable's path", &appl)] {
-        plain(what, &p.to_string_lossy())?;
+    // The directory goes into #SBATCH --output lines, where Slurm also expands %.
+    plain("--out", &dir.to_string_lossy())?;
+    if dir.to_string_lossy().contains('%') {
+        bail!("--out {}: Slurm would read its % as a filename pattern", dir.display());
     }
     let study_args = forward(args, plan, &dir, &appl);
 
@@ -286,45 +315,111 @@ pub fn submit(args: &ReproduceArgs, plan: &Plan, dir: &Path) -> Result<()> {
         models.len()
     );
     if opts.dry_run {
-        for (i, j) in jobs.iter().enumerate() {
+        println!("# submitted held, then released together: scontrol release ${{ALL_OF_THEM}}");
+        for j in &jobs {
             let deps: Vec<String> = j.after.iter().map(|&a| format!("${{{}}}", id_var(&jobs[a].name))).collect();
             println!("\n# ==== {} ({})", script_path(&dir, &j.name).display(), j.what);
-            println!(
-                "# {}={}",
-                id_var(&j.name),
-                sbatch_line(&script_path(&dir, &j.name), &deps, opts.wait && i + 1 == jobs.len())
-            );
+            println!("# {}={}", id_var(&j.name), sbatch_line(&script_path(&dir, &j.name), &deps));
             print!("{}", j.script);
         }
         return Ok(());
     }
+    let running = still_queued(&dir)?;
+    if !running.is_empty() {
+        bail!(
+            "jobs {} of an earlier submission of this study are still queued or running; wait for them (squeue -j {}) or cancel them (scancel {}) first",
+            running.join(", "),
+            running.join(","),
+            running.join(" ")
+        );
+    }
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    // Every job is submitted held and released only once all are accepted: a refused sbatch
+    // (a site limit, a bad option) cancels the ones before it instead of leaving them running.
     let mut ids: Vec<String> = Vec::new();
-    for (i, j) in jobs.iter().enumerate() {
+    for j in &jobs {
         let path = script_path(&dir, &j.name);
-        write_atomic(&path, j.script.as_bytes())?;
         let deps: Vec<String> = j.after.iter().map(|&a| ids[a].clone()).collect();
-        let last = i + 1 == jobs.len();
-        let wait = opts.wait && last;
-        if wait {
-            println!("waiting for the report job (after {} jobs)…", jobs.len() - 1);
+        let submitted = write_atomic(&path, j.script.as_bytes())
+            .and_then(|()| sbatch(&path, &deps))
+            .with_context(|| format!("submitting {}", j.name));
+        match submitted {
+            Ok(id) => ids.push(id),
+            Err(e) => {
+                if !ids.is_empty() {
+                    let _ = Command::new("scancel").args(&ids).status();
+                }
+                return Err(e.context(format!("cancelled the {} jobs submitted before it", ids.len())));
+            }
         }
-        let id = sbatch(&path, &deps, wait).with_context(|| format!("submitting {}", j.name))?;
+    }
+    write_atomic(&dir.join(SUBMITTED), (ids.join("\n") + "\n").as_bytes())?;
+    let released = Command::new("scontrol").arg("release").arg(ids.join(",")).output();
+    match released {
+        Ok(o) if o.status.success() => {}
+        Ok(o) => bail!("scontrol release {}: {}", ids.join(","), String::from_utf8_lossy(&o.stderr).trim()),
+        Err(e) => bail!("cannot run scontrol (is Slurm's client installed and on PATH?): {e}"),
+    }
+    for (id, j) in ids.iter().zip(&jobs) {
         println!("  {id}  {}  ({})", j.name, j.what);
-        ids.push(id);
     }
     let report = dir.join("report.md");
-    if opts.wait {
-        println!("done: report {}", report.display());
-    } else {
+    let report_id = ids.last().cloned().unwrap_or_default();
+    if !opts.wait {
         println!(
             "watch with: squeue -j {}; logs in {}; the report will be {}",
             ids.join(","),
             logs.display(),
             report.display()
         );
+        return Ok(());
+    }
+    println!("waiting for the report job {report_id}…");
+    while queued(&ids)?.contains(&report_id) {
+        std::thread::sleep(std::time::Duration::from_secs(2));
+    }
+    // A job cancelled because one it waits for failed ends with exit code 0, so its state is
+    // what tells success.
+    match job_state(&report_id) {
+        Some(state) if state == "COMPLETED" => println!("done: report {}", report.display()),
+        Some(state) => bail!(
+            "the report job {report_id} ended {state}: a job it waits for failed or was cancelled (logs in {})",
+            logs.display()
+        ),
+        None => {
+            bail!("Slurm no longer knows the report job {report_id}; see {} and {}", logs.display(), report.display())
+        }
     }
     Ok(())
+}
+
+/// The ids of this study's jobs that an earlier submission left queued or running.
+fn still_queued(dir: &Path) -> Result<Vec<String>> {
+    let Ok(text) = std::fs::read_to_string(dir.join(SUBMITTED)) else { return Ok(Vec::new()) };
+    let ids: Vec<String> = text.lines().map(str::trim).filter(|l| !l.is_empty()).map(String::from).collect();
+    let queued = queued(&ids)?;
+    Ok(ids.into_iter().filter(|id| queued.contains(id)).collect())
+}
+
+/// Which of `ids` (job or array job ids) squeue still lists.
+fn queued(ids: &[String]) -> Result<BTreeSet<String>> {
+    let o = Command::new("squeue")
+        .args(["-h", "-o", "%F"])
+        .output()
+        .context("cannot run squeue (is Slurm's client installed and on PATH?)")?;
+    if !o.status.success() {
+        bail!("squeue: {}", String::from_utf8_lossy(&o.stderr).trim());
+    }
+    let listed: BTreeSet<String> = String::from_utf8_lossy(&o.stdout).lines().map(|l| l.trim().to_string()).collect();
+    Ok(ids.iter().filter(|id| listed.contains(*id)).cloned().collect())
+}
+
+/// A finished job's state (COMPLETED, CANCELLED, FAILED, TIMEOUT, …) while slurmctld keeps its
+/// record (MinJobAge, 300 s by default).
+fn job_state(id: &str) -> Option<String> {
+    let o = Command::new("scontrol").args(["show", "job", "-o", id]).output().ok()?;
+    let text = String::from_utf8_lossy(&o.stdout);
+    text.split_whitespace().find_map(|w| w.strip_prefix("JobState=")).map(String::from)
 }
 
 fn done_in_plan(done: &super::Runs, names: &[&str], worlds: &[appl_world::World], runs: u64) -> u64 {
@@ -343,46 +438,29 @@ fn id_var(name: &str) -> String {
     name.replace('-', "_").to_uppercase()
 }
 
-fn sbatch_line(script: &Path, deps: &[String], wait: bool) -> String {
-    let mut s = String::from("$(sbatch --parsable");
+fn sbatch_line(script: &Path, deps: &[String]) -> String {
+    let mut s = String::from("$(sbatch --parsable --hold");
     if !deps.is_empty() {
         s += &format!(" --dependency=afterok:{} --kill-on-invalid-dep=yes", deps.join(":"));
-    }
-    if wait {
-        s += " --wait";
     }
     s += &format!(" {})", script.display());
     s
 }
 
-/// Submits `script` after `deps` and returns its job id; with `wait`, returns once it ended.
-fn sbatch(script: &Path, deps: &[String], wait: bool) -> Result<String> {
+/// Submits `script`, held, after `deps`; returns its job id.
+fn sbatch(script: &Path, deps: &[String]) -> Result<String> {
     let mut cmd = Command::new("sbatch");
-    cmd.arg("--parsable");
+    cmd.args(["--parsable", "--hold"]);
     if !deps.is_empty() {
         cmd.arg(format!("--dependency=afterok:{}", deps.join(":"))).arg("--kill-on-invalid-dep=yes");
     }
-    if wait {
-        cmd.arg("--wait");
-    }
     let out = cmd.arg(script).output().context("cannot run sbatch (is Slurm's client installed and on PATH?)")?;
     let stdout = String::from_utf8_lossy(&out.stdout);
-    let id = stdout.lines().find_map(|l| l.split(';').next().filter(|id| id.trim().parse::<u64>().is_ok()));
     if !out.status.success() {
-        bail!(
-            "sbatch {} {}: {}{}",
-            script.display(),
-            match (&id, wait) {
-                (Some(id), true) => format!(
-                    "(job {id}) did not finish successfully (did a job it waits for fail? the logs are in slurm/logs)"
-                ),
-                _ => "failed".into(),
-            },
-            stdout.trim(),
-            String::from_utf8_lossy(&out.stderr).trim()
-        );
+        bail!("sbatch {} failed: {}{}", script.display(), stdout.trim(), String::from_utf8_lossy(&out.stderr).trim());
     }
-    id.map(|s| s.trim().to_string()).with_context(|| format!("sbatch printed no job id: {stdout}"))
+    let id = stdout.lines().find_map(|l| l.split(';').next().map(str::trim).filter(|id| id.parse::<u64>().is_ok()));
+    id.map(String::from).with_context(|| format!("sbatch printed no job id: {stdout}"))
 }
 
 /// `0,1,2,5,7,8` → `0-2,5,7-8`.
@@ -403,7 +481,7 @@ fn ranges(items: &BTreeSet<usize>) -> String {
 /// spelled out, so no default can change under a resumed study).
 fn forward(args: &ReproduceArgs, plan: &Plan, dir: &Path, appl: &Path) -> Vec<String> {
     let name = |v: Option<clap::builder::PossibleValue>| v.map_or(String::new(), |v| v.get_name().to_string());
-    let mut a: Vec<String> = vec![appl.display().to_string(), "reproduce".into()];
+    let mut a: Vec<String> = vec![shell_word(&appl.display().to_string()), "reproduce".into()];
     for (flag, value) in [
         ("--out", dir.display().to_string()),
         ("--profile", plan.profile_name().to_string()),
@@ -448,7 +526,7 @@ mod tests {
 
     #[test]
     fn slurm_times_are_checked() {
-        for ok in ["30", "30:00", "12:00:00", "2-0", "2-12:00", "1-00:00:00"] {
+        for ok in ["30", "30:00", "12:00:00", "2-0", "2-12:00", "1-00:00:00", "UNLIMITED", "infinite"] {
             assert!(slurm_time(ok).is_ok(), "{ok}");
         }
         for bad in ["", "1h", "1:2:3:4", "-5", "2-", "a-1", "1-1:2:3:4"] {

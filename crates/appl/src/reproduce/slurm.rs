@@ -248,13 +248,13 @@ pub fn submit(args: &ReproduceArgs, plan: &Plan, dir: &Path) -> Result<()> {
     let worlds = plan.test_worlds.parse::<WorldSpec>()?.load()?;
     let done = runs_so_far(&dir, plan)?;
     let names: Vec<&str> = std::iter::once("theta1").chain(models.iter().map(|m| m.0.as_str())).collect();
-    let shards: BTreeSet<usize> = jobs(names.len(), worlds.len(), plan.runs)
+    let missing: Vec<usize> = jobs(names.len(), worlds.len(), plan.runs)
         .enumerate()
         .filter(|(_, (m, w, r))| !done.contains_key(&(names[*m].to_string(), worlds[*w].name.clone(), *r)))
-        .map(|(k, _)| k % opts.shards)
+        .map(|(k, _)| k)
         .collect();
-    let missing_runs =
-        (names.len() * worlds.len()) as u64 * plan.runs - done_in_plan(&done, &names, &worlds, plan.runs);
+    let shards: BTreeSet<usize> = missing.iter().map(|k| k % opts.shards).collect();
+    let missing_runs = missing.len();
 
     let logs = dir.join("slurm").join("logs");
     let script = |name: &str, what: &str, extra: &[String], log: &str, stage: Option<&str>| {
@@ -420,13 +420,6 @@ fn job_state(id: &str) -> Option<String> {
     let o = Command::new("scontrol").args(["show", "job", "-o", id]).output().ok()?;
     let text = String::from_utf8_lossy(&o.stdout);
     text.split_whitespace().find_map(|w| w.strip_prefix("JobState=")).map(String::from)
-}
-
-fn done_in_plan(done: &super::Runs, names: &[&str], worlds: &[appl_world::World], runs: u64) -> u64 {
-    let names: BTreeSet<&str> = names.iter().copied().collect();
-    let worlds: BTreeSet<&str> = worlds.iter().map(|w| w.name.as_str()).collect();
-    done.keys().filter(|(m, w, r)| names.contains(m.as_str()) && worlds.contains(w.as_str()) && *r < runs).count()
-        as u64
 }
 
 fn script_path(dir: &Path, name: &str) -> PathBuf {

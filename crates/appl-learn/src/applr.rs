@@ -198,6 +198,57 @@ struct Collector {
     episode_return: f64,
     stream_seed: u64,
     x: Vec<f32>,
+    /// The box action of each step of the episode in flight: what a resume drives again.
+    in_flight: Vec<[f32; DIM]>,
+}
+
+/// An APPLR run's state at a round boundary, beside the agent's and the replay buffer's
+/// transitions: everything the next round depends on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ApplrState {
+    pub progress: Progress,
+    pub learn_rng: Xoshiro256PlusPlus,
+    pub pending_updates: u64,
+    pub updates_done: u64,
+    pub steps_since_warm: u64,
+    /// Whether the run began fresh, so its first `warmup_steps` act at random (a resume from
+    /// counters alone does not warm up again).
+    pub random_warmup: bool,
+    pub collectors: Vec<ApplrCollectorState>,
+}
+
+/// One APPLR collector's state at a round boundary.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ApplrCollectorState {
+    pub episode: u64,
+    pub rng: Xoshiro256PlusPlus,
+    /// The box action of each step of that episode driven so far.
+    pub in_flight: Vec<[f32; DIM]>,
+}
+
+/// Where an APPLR run starts.
+pub enum ApplrStart<'a> {
+    Fresh,
+    /// From a checkpoint's counters alone: new episodes, an empty replay buffer, no random
+    /// warm-up.
+    Counters(Progress),
+    /// Exactly where a checkpoint left off (the agent restored from its state, `transitions` the
+    /// replay buffer's in the order they were pushed).
+    Exact {
+        state: ApplrState,
+        transitions: &'a mut dyn Iterator<Item = Result<crate::td3::Transition, String>>,
+    },
+}
+
+/// What an APPLR round hands its observer.
+pub struct ApplrView<'a> {
+    pub round: &'a ApplrRound,
+    pub agent: &'a Td3,
+    /// The transitions this round added to the replay buffer, in order.
+    pub new_transitions: &'a [crate::td3::Transition],
+    pub state: &'a ApplrState,
 }
 
 #[derive(Default)]
@@ -227,7 +278,69 @@ impl Collector {
             episode_return: 0.0,
             stream_seed,
             x: vec![0.0; APPLR_OBS_DIM],
+            in_flight: Vec::new(),
         })
+    }
+
+    fn state(&self) -> ApplrCollectorState {
+        ApplrCollectorState { episode: self.episode, rng: self.rng.clone(), in_flight: self.in_flight.clone() }
+    }
+
+    /// The collector `index` as `state` left it: the episode in flight is driven again from its
+    /// seed with the recorded actions, rebuilding the n-step window and the return (the
+    /// transitions it completes are already in the replay buffer).
+    fn restore(spec: &ApplrSpec, index: usize, state: &ApplrCollectorState) -> Result<Collector, TrainError> {
+        let mut c = Collector::new(spec, index, state.episode)?;
+        c.rng = state.rng.clone();
+        if !state.in_flight.is_empty() {
+            c.start_episode(spec)?;
+            for a in &state.in_flight {
+                if c.step(spec, *a)?.2 {
+                    return Err(TrainError::Config(format!(
+                        "resume: APPLR collector {index}'s episode {} ended before its {} recorded steps (the checkpoint does not match this build)",
+                        state.episode,
+                        state.in_flight.len()
+                    )));
+                }
+            }
+        }
+        Ok(c)
+    }
+
+    fn start_episode(&mut self, spec: &ApplrSpec) -> Result<(), TrainError> {
+        let seed = derive(self.stream_seed, &[label("episode"), self.episode]);
+        let world = &spec.worlds[(seed % spec.worlds.len() as u64) as usize];
+        self.nav.set_params(&spec.initial).map_err(|e| TrainError::Config(e.to_string()))?;
+        self.drive = Some(Drive::start(world, &mut self.sim, &mut self.nav, seed, "applr", false));
+        self.nstep.clear();
+        self.episode_return = 0.0;
+        self.in_flight.clear();
+        Ok(())
+    }
+
+    /// One step with box action `a`: the transitions it completes, its reward, and whether the
+    /// episode ended.
+    fn step(
+        &mut self,
+        spec: &ApplrSpec,
+        a: [f32; DIM],
+    ) -> Result<(Vec<crate::td3::Transition>, f64, bool), TrainError> {
+        let h = &spec.hyper;
+        let drive = self.drive.as_mut().expect("an episode in flight");
+        // The observation the action was chosen from (the collector computed the same).
+        h.features(&drive.observation(&self.nav), &mut self.x);
+        let obs = self.x.clone();
+        let theta = theta_from_box(&a, "applr");
+        self.nav.set_params(&theta).map_err(|e| TrainError::Config(e.to_string()))?;
+        let applied = box_from_theta(&theta);
+        let y0 = self.sim.pose().y;
+        let done = drive.run_period(&mut self.sim, &mut self.nav);
+        let r = h.reward(y0, self.sim.pose().y, self.sim.status());
+        h.features(&drive.observation(&self.nav), &mut self.x);
+        let transitions = self.nstep.push(obs, applied.to_vec(), r, &self.x, done);
+        self.episode_return += r;
+        self.in_flight.push(a);
+        Ok((transitions, r, done))
     }
 
     fn collect(
@@ -242,36 +355,23 @@ impl Collector {
         let mut out = Collected::default();
         for _ in 0..steps {
             if self.drive.is_none() {
-                let seed = derive(self.stream_seed, &[label("episode"), self.episode]);
-                let world = &spec.worlds[(seed % spec.worlds.len() as u64) as usize];
-                self.nav.set_params(&spec.initial).map_err(|e| TrainError::Config(e.to_string()))?;
-                self.drive = Some(Drive::start(world, &mut self.sim, &mut self.nav, seed, "applr", false));
-                self.nstep.clear();
-                self.episode_return = 0.0;
+                self.start_episode(spec)?;
             }
-            let drive = self.drive.as_mut().expect("started above");
+            let drive = self.drive.as_ref().expect("started above");
             h.features(&drive.observation(&self.nav), &mut self.x);
-            let obs = self.x.clone();
             let a: [f32; DIM] = if random {
                 std::array::from_fn(|_| self.rng.random_range(-1.0..=1.0f32))
             } else {
-                let mean = actor.act(&obs)?;
+                let mean = actor.act(&self.x)?;
                 std::array::from_fn(|i| {
                     let e: f64 = self.rng.sample(StandardNormal);
                     (mean[i] as f64 + sigma * e).clamp(-1.0, 1.0) as f32
                 })
             };
-            let theta = theta_from_box(&a, "applr");
-            self.nav.set_params(&theta).map_err(|e| TrainError::Config(e.to_string()))?;
-            let applied = box_from_theta(&theta);
-            let y0 = self.sim.pose().y;
-            let done = drive.run_period(&mut self.sim, &mut self.nav);
-            let r = h.reward(y0, self.sim.pose().y, self.sim.status());
-            h.features(&drive.observation(&self.nav), &mut self.x);
-            out.transitions.extend(self.nstep.push(obs, applied.to_vec(), r, &self.x, done));
+            let (transitions, r, done) = self.step(spec, a)?;
+            out.transitions.extend(transitions);
             out.steps += 1;
             out.reward += r;
-            self.episode_return += r;
             if done {
                 let record = self.drive.take().expect("running").finish(&self.sim, &self.nav).record;
                 out.episodes += 1;
@@ -279,20 +379,20 @@ impl Collector {
                 out.collisions += record.collided as u64;
                 out.returns += self.episode_return;
                 self.episode += 1;
+                self.in_flight.clear();
             }
         }
         Ok(out)
     }
 }
 
-/// Trains `agent` until `spec.budget` environment steps have been taken, from `progress`
-/// (zero for a fresh run, a checkpoint's counters to resume: the replay buffer starts empty).
-/// In [`Progress`], `feedback` counts environment steps (each one reward).
+/// Trains `agent` until `spec.budget` environment steps have been taken, from `start`. In
+/// [`Progress`], `feedback` counts environment steps (each one reward).
 pub fn train_applr(
     spec: &ApplrSpec,
     agent: &mut Td3,
-    mut progress: Progress,
-    observer: &mut dyn FnMut(&ApplrRound, &Td3) -> ControlFlow<()>,
+    start: ApplrStart<'_>,
+    observer: &mut dyn FnMut(&ApplrView<'_>) -> ControlFlow<()>,
 ) -> Result<Progress, TrainError> {
     let h = &spec.hyper;
     h.validate().map_err(TrainError::Config)?;
@@ -300,26 +400,52 @@ pub fn train_applr(
         return Err(TrainError::Config("no training worlds".into()));
     }
     let threads = spec.threads.max(1);
-    let mut collectors =
-        (0..threads).map(|i| Collector::new(spec, i, progress.episodes)).collect::<Result<Vec<_>, _>>()?;
-    let mut replay = Replay::new(APPLR_OBS_DIM, DIM, h.buffer_capacity);
-    let mut learn_rng: Xoshiro256PlusPlus = stream(spec.seed, &[label("applr-learner"), progress.rounds]);
-    let mut actor = agent.actor()?;
-    let (mut pending, mut done_updates, mut steps_since_warm) = (0u64, 0u64, 0u64);
-    let warm = h.warmup_steps.max(h.td3.batch_size as u64);
-    let start_steps = progress.feedback;
-    while progress.feedback < spec.budget {
-        let sigma = h.exploration(progress.feedback, spec.budget);
+    let from_counters = |progress: Progress, random_warmup: bool| -> Result<_, TrainError> {
+        let collectors =
+            (0..threads).map(|i| Collector::new(spec, i, progress.episodes)).collect::<Result<Vec<_>, _>>()?;
+        let state = ApplrState {
+            learn_rng: stream(spec.seed, &[label("applr-learner"), progress.rounds]),
+            pending_updates: 0,
+            updates_done: 0,
+            steps_since_warm: 0,
+            random_warmup,
+            collectors: collectors.iter().map(Collector::state).collect(),
+            progress,
+        };
+        Ok((state, collectors, None))
+    };
+    let (mut state, mut collectors, transitions) = match start {
+        ApplrStart::Fresh => from_counters(Progress::default(), true)?,
         // A resumed run does not warm up with random actions again; it only refills the buffer.
-        let random = start_steps == 0 && progress.feedback < h.warmup_steps;
+        ApplrStart::Counters(p) => from_counters(p, false)?,
+        ApplrStart::Exact { state, transitions } => {
+            let collectors =
+                crate::train::restore_collectors(&state.collectors, threads, |i, c| Collector::restore(spec, i, c))?;
+            (state, collectors, Some(transitions))
+        }
+    };
+    let mut replay = Replay::new(APPLR_OBS_DIM, DIM, h.buffer_capacity);
+    if let Some(transitions) = transitions {
+        for t in transitions {
+            let t = t.map_err(|e| TrainError::Config(format!("resume: the replay buffer: {e}")))?;
+            replay.push(&t).map_err(|m| TrainError::Config(format!("resume: the replay buffer: {m}")))?;
+        }
+    }
+    let mut actor = agent.actor()?;
+    let warm = h.warmup_steps.max(h.td3.batch_size as u64);
+    while state.progress.feedback < spec.budget {
+        let progress = &mut state.progress;
+        let sigma = h.exploration(progress.feedback, spec.budget);
+        let random = state.random_warmup && progress.feedback < h.warmup_steps;
         let left = spec.budget - progress.feedback;
         let steps = h.round_steps.min(left.div_ceil(threads as u64) as usize).max(1);
+        let (pending, learn_rng) = (state.pending_updates, &mut state.learn_rng);
         let (collected, updates) = std::thread::scope(|s| {
             let learner = s.spawn(|| -> Result<Vec<Td3Stats>, TrainError> {
                 let mut stats = Vec::with_capacity(pending as usize);
                 for _ in 0..pending {
-                    let b = replay.batch(h.td3.batch_size, &mut learn_rng);
-                    stats.push(agent.update(&b, &mut learn_rng)?);
+                    let b = replay.batch(h.td3.batch_size, learn_rng);
+                    stats.push(agent.update(&b, learn_rng)?);
                 }
                 Ok(stats)
             });
@@ -331,11 +457,13 @@ pub fn train_applr(
         let updates = updates?;
         let mut round = ApplrRound { exploration: if random { f64::NAN } else { sigma }, ..Default::default() };
         let (mut n, mut reward, mut ended, mut succ, mut returns) = (0u64, 0f64, 0u64, 0u64, 0f64);
+        let mut new_transitions = Vec::new();
         for c in collected {
             let c = c?;
             for t in &c.transitions {
                 replay.push(t).map_err(|m| TrainError::Config(format!("replay buffer: {m}")))?;
             }
+            new_transitions.extend(c.transitions);
             n += c.steps;
             reward += c.reward;
             ended += c.episodes;
@@ -350,10 +478,11 @@ pub fn train_applr(
         progress.updates += updates.len() as u64;
         progress.rounds += 1;
         if replay.len() as u64 >= warm.min(h.buffer_capacity as u64) {
-            steps_since_warm += n;
+            state.steps_since_warm += n;
         }
-        done_updates += updates.len() as u64;
-        pending = ((h.updates_per_step * steps_since_warm as f64).floor() as u64).saturating_sub(done_updates);
+        state.updates_done += updates.len() as u64;
+        state.pending_updates =
+            ((h.updates_per_step * state.steps_since_warm as f64).floor() as u64).saturating_sub(state.updates_done);
         let mean = |f: fn(&Td3Stats) -> f32| {
             let v: Vec<f32> = updates.iter().map(f).filter(|v| v.is_finite()).collect();
             if v.is_empty() { f32::NAN } else { v.iter().sum::<f32>() / v.len() as f32 }
@@ -366,11 +495,13 @@ pub fn train_applr(
         round.success_rate = if ended > 0 { succ as f32 / ended as f32 } else { f32::NAN };
         round.mean_return = if ended > 0 { (returns / ended as f64) as f32 } else { f32::NAN };
         round.buffer_len = replay.len();
-        round.progress = progress.clone();
+        round.progress = state.progress.clone();
+        state.collectors = collectors.iter().map(Collector::state).collect();
         actor = agent.actor()?;
-        if observer(&round, agent).is_break() {
+        let view = ApplrView { round: &round, agent, new_transitions: &new_transitions, state: &state };
+        if observer(&view).is_break() {
             break;
         }
     }
-    Ok(progress)
+    Ok(state.progress)
 }

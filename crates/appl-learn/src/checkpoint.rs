@@ -86,6 +86,39 @@ pub struct ModelCard {
     pub weights: String,
     pub weights_bytes: u64,
     pub weights_fnv1a: String,
+    /// What an exact resume reads (cards from before it existed have none: their resume goes on
+    /// from the counters alone).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub resume: Option<ResumeCard>,
+}
+
+/// A file beside the card, with what it must hold.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileRef {
+    /// Relative to the card's directory.
+    pub file: String,
+    pub bytes: u64,
+    pub fnv1a: String,
+    /// Samples in a dataset chunk (0 for other files).
+    #[serde(default)]
+    pub samples: u64,
+}
+
+/// A checkpoint's resume state: the training loop's state at the round boundary it was saved
+/// at, the learner's (weights and optimiser moments, which can differ from the saved model's:
+/// see `train::Round::resume_learner`), and the dataset as append-only chunks.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResumeCard {
+    /// A safetensors file of the learner's state.
+    pub learner: FileRef,
+    /// Each optimiser's step count.
+    pub optimizer_steps: std::collections::BTreeMap<String, u64>,
+    /// The dataset's samples in the order they were pushed, chunk after chunk.
+    pub chunks: Vec<FileRef>,
+    /// The training loop's state (`train::RoundState` for APPLE).
+    pub round: serde_json::Value,
 }
 
 #[derive(Deserialize)]
@@ -111,6 +144,8 @@ struct RawCard {
     weights: String,
     weights_bytes: u64,
     weights_fnv1a: String,
+    #[serde(default)]
+    resume: Option<ResumeCard>,
 }
 
 fn ideal_physics() -> appl_sim::Physics {
@@ -147,6 +182,7 @@ impl TryFrom<RawCard> for ModelCard {
             weights: r.weights,
             weights_bytes: r.weights_bytes,
             weights_fnv1a: r.weights_fnv1a,
+            resume: r.resume,
         })
     }
 }
@@ -197,12 +233,32 @@ pub enum CheckpointError {
 }
 
 fn fnv1a(bytes: &[u8]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01B3);
+    let mut h = Fnv1a::default();
+    h.update(bytes);
+    h.hex()
+}
+
+/// FNV-1a, 64 bits, fed piece by piece.
+#[derive(Clone, Copy)]
+pub(crate) struct Fnv1a(u64);
+
+impl Default for Fnv1a {
+    fn default() -> Self {
+        Fnv1a(0xcbf2_9ce4_8422_2325)
     }
-    format!("{h:016x}")
+}
+
+impl Fnv1a {
+    pub(crate) fn update(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 ^= b as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01B3);
+        }
+    }
+
+    pub(crate) fn hex(self) -> String {
+        format!("{:016x}", self.0)
+    }
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
@@ -250,6 +306,85 @@ pub fn save(card_file: &Path, card: &ModelCard, vars: &Vars) -> Result<(), Check
     write_atomic(card_file, &json)
 }
 
+/// [`save`], plus what an exact resume needs: the learner's state as `resume-TAG.safetensors`
+/// beside the card, the dataset chunks written so far (sealed by [`ChunkWriter::seal`]) and the
+/// loop's `round` state. The card is written last: it is the commit point, so a kill at any
+/// moment leaves the previous checkpoint or this one. Resume files the new card does not name
+/// are removed afterwards.
+pub fn save_resumable(
+    card_file: &Path,
+    card: &ModelCard,
+    vars: &Vars,
+    learner: &crate::policy::LearnerState,
+    tag: u64,
+    chunks: &[FileRef],
+    round: serde_json::Value,
+) -> Result<(), CheckpointError> {
+    let dir = card_file.parent().unwrap_or(Path::new("."));
+    let name = format!("resume-{tag:08}.safetensors");
+    let file = dir.join(&name);
+    let bytes = safetensors_bytes(&learner.tensors)
+        .map_err(|e| CheckpointError::Weights { file: file.clone(), message: e.to_string() })?;
+    write_atomic(&file, &bytes)?;
+    let mut card = card.clone();
+    card.resume = Some(ResumeCard {
+        learner: FileRef { file: name.clone(), bytes: bytes.len() as u64, fnv1a: fnv1a(&bytes), samples: 0 },
+        optimizer_steps: learner.steps.clone(),
+        chunks: chunks.to_vec(),
+        round,
+    });
+    save(card_file, &card, vars)?;
+    // Older learner states are no longer named by any card.
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            let n = e.file_name().to_string_lossy().into_owned();
+            if n.starts_with("resume-") && n.ends_with(".safetensors") && n != name {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+    Ok(())
+}
+
+/// What [`read_resume`] gives: the learner's state and the records of the chunks (dataset samples
+/// or replay transitions), read chunk by chunk as they are consumed; each chunk's length and hash
+/// are checked when it ends.
+pub struct ResumeFiles<T> {
+    pub learner: crate::policy::LearnerState,
+    pub records: crate::chunks::Chunks<T>,
+}
+
+/// Reads the resume files a card names (`card_file` is the card's path).
+pub fn read_resume<T: crate::chunks::ChunkRecord>(
+    card_file: &Path,
+    resume: &ResumeCard,
+) -> Result<ResumeFiles<T>, CheckpointError> {
+    let dir = card_file.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let file = dir.join(&resume.learner.file);
+    let bytes = std::fs::read(&file).map_err(|source| CheckpointError::Io { file: file.clone(), source })?;
+    check_ref(&file, &resume.learner, bytes.len() as u64, &fnv1a(&bytes))?;
+    let tensors = candle_core::safetensors::load_buffer(&bytes, &candle_core::Device::Cpu).map_err(|e| {
+        CheckpointError::Weights { file: file.clone(), message: format!("not a safetensors file: {e}") }
+    })?;
+    Ok(ResumeFiles {
+        learner: crate::policy::LearnerState { tensors, steps: resume.optimizer_steps.clone() },
+        records: crate::chunks::Chunks::open(&dir, &resume.chunks),
+    })
+}
+
+pub(crate) fn check_ref(file: &Path, r: &FileRef, bytes: u64, hash: &str) -> Result<(), CheckpointError> {
+    if bytes != r.bytes || hash != r.fnv1a {
+        return Err(CheckpointError::Mismatch {
+            file: file.to_path_buf(),
+            message: format!(
+                "{bytes} bytes with hash {hash}, but the card expects {} bytes with hash {} (truncated, corrupt or from another save)",
+                r.bytes, r.fnv1a
+            ),
+        });
+    }
+    Ok(())
+}
+
 fn safetensors_bytes(tensors: &std::collections::HashMap<String, candle_core::Tensor>) -> candle_core::Result<Vec<u8>> {
     // Sorted names make the file a function of the weights alone.
     let mut named: Vec<(&String, &candle_core::Tensor)> = tensors.iter().collect();
@@ -280,6 +415,30 @@ impl Loaded {
 
 /// Reads and checks a checkpoint (`DIR`, `DIR/NAME.json` or `DIR/NAME`).
 pub fn load(path: &Path) -> Result<Loaded, CheckpointError> {
+    let (card_file, card) = read_card(path)?;
+    let weights_file = card_file.with_file_name(&card.weights);
+    let bytes =
+        std::fs::read(&weights_file).map_err(|source| CheckpointError::Io { file: weights_file.clone(), source })?;
+    let weights_err = |message: String| CheckpointError::Weights { file: weights_file.clone(), message };
+    if bytes.len() as u64 != card.weights_bytes || fnv1a(&bytes) != card.weights_fnv1a {
+        return Err(weights_err(format!(
+            "{} bytes with hash {}, but the card expects {} bytes with hash {} (truncated, corrupt or from another save)",
+            bytes.len(),
+            fnv1a(&bytes),
+            card.weights_bytes,
+            card.weights_fnv1a
+        )));
+    }
+    let tensors = candle_core::safetensors::load_buffer(&bytes, &candle_core::Device::Cpu)
+        .map_err(|e| weights_err(format!("not a safetensors file: {e}")))?;
+    let built = build(&card).map_err(|e| weights_err(e.to_string()))?;
+    built.vars().load(&tensors).map_err(weights_err)?;
+    let policy = policy_of(&card, &built).map_err(weights_err)?;
+    Ok(Loaded { card, model: built, policy })
+}
+
+/// Reads and checks a checkpoint's card alone; returns the card file's path with it.
+pub fn read_card(path: &Path) -> Result<(PathBuf, ModelCard), CheckpointError> {
     let card_file = card_path(path);
     let text = std::fs::read(&card_file).map_err(|source| CheckpointError::Io { file: card_file.clone(), source })?;
     let card: ModelCard = serde_json::from_slice(&text)
@@ -310,29 +469,11 @@ pub fn load(path: &Path) -> Result<Loaded, CheckpointError> {
             "parameter ranges differ from this build's (the model was trained on another box)".into(),
         ));
     }
-    let weights_file = card_file.with_file_name(&card.weights);
-    let bytes =
-        std::fs::read(&weights_file).map_err(|source| CheckpointError::Io { file: weights_file.clone(), source })?;
-    let weights_err = |message: String| CheckpointError::Weights { file: weights_file.clone(), message };
-    if bytes.len() as u64 != card.weights_bytes || fnv1a(&bytes) != card.weights_fnv1a {
-        return Err(weights_err(format!(
-            "{} bytes with hash {}, but the card expects {} bytes with hash {} (truncated, corrupt or from another save)",
-            bytes.len(),
-            fnv1a(&bytes),
-            card.weights_bytes,
-            card.weights_fnv1a
-        )));
-    }
-    let tensors = candle_core::safetensors::load_buffer(&bytes, &candle_core::Device::Cpu)
-        .map_err(|e| weights_err(format!("not a safetensors file: {e}")))?;
-    let built = build(&card).map_err(|e| weights_err(e.to_string()))?;
-    built.vars().load(&tensors).map_err(weights_err)?;
-    let policy = policy_of(&card, &built).map_err(weights_err)?;
-    Ok(Loaded { card, model: built, policy })
+    Ok((card_file, card))
 }
 
 /// A model of the card's method and shape (weights drawn from its seed, to be overwritten).
-fn build(card: &ModelCard) -> candle_core::Result<Model> {
+pub fn build(card: &ModelCard) -> candle_core::Result<Model> {
     Ok(match &card.hyper {
         MethodHyper::Apple(h) => Model::Apple(h.learner(card.library.len(), card.seed)?),
         MethodHyper::Appli(h) => Model::Appli(Box::new(h.classifier(card.seed)?)),

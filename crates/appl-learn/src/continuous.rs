@@ -176,6 +176,15 @@ impl ContinuousApple {
     /// One step for each of critic, actor and α on a batch, with the hand-written passes of
     /// `dense` (the same steps as [`Self::update_autodiff`] to rounding, and the same random
     /// numbers, tested).
+    pub(crate) fn optimizers(&self) -> Vec<(&'static str, &Adam)> {
+        vec![("critic", &self.critic_opt), ("actor", &self.actor_opt), ("alpha", &self.alpha_opt)]
+    }
+
+    /// Its optimisers, named for [`crate::policy::LearnerState`].
+    pub(crate) fn optimizers_mut(&mut self) -> Vec<(&'static str, &mut Adam)> {
+        vec![("critic", &mut self.critic_opt), ("actor", &mut self.actor_opt), ("alpha", &mut self.alpha_opt)]
+    }
+
     pub fn update(&mut self, batch: &Batch, rng: &mut impl Rng) -> Result<ContinuousStats> {
         let b = batch.size;
         let inv_b = 1.0 / b as f32;

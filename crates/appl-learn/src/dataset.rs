@@ -135,6 +135,56 @@ impl Dataset {
     }
 }
 
+/// A sample as a checkpoint's dataset chunk stores it (appended in the order samples were pushed,
+/// so pushing them again rebuilds the ring exactly): the action's kind (u8: 0 a library index, 1
+/// a θ), the ranges (u16 mm each), g (f32), the index (u16), θ (8 × f32), the value (f32) and the
+/// level (u16), little-endian. The header's first size is the beam count.
+impl crate::chunks::ChunkRecord for Sample {
+    const MAGIC: [u8; 8] = *b"appl-ds1";
+
+    fn dims(&self) -> [u32; 2] {
+        [self.obs.ranges_mm.len() as u32, 0]
+    }
+
+    fn record_len([beams, _]: [u32; 2]) -> usize {
+        1 + 2 * beams as usize + 4 + 2 + 4 * DIM + 4 + 2
+    }
+
+    fn encode(&self, out: &mut Vec<u8>) {
+        let (kind, set, theta) = match self.action {
+            Action::Set(k) => (0u8, k, [0.0; DIM]),
+            Action::Theta(t) => (1u8, 0, t),
+        };
+        out.push(kind);
+        for r in &self.obs.ranges_mm {
+            out.extend_from_slice(&r.to_le_bytes());
+        }
+        out.extend_from_slice(&self.obs.goal_direction.to_le_bytes());
+        out.extend_from_slice(&set.to_le_bytes());
+        for t in theta {
+            out.extend_from_slice(&t.to_le_bytes());
+        }
+        out.extend_from_slice(&self.value.to_le_bytes());
+        out.extend_from_slice(&self.level.to_le_bytes());
+    }
+
+    fn decode(record: &[u8], [beams, _]: [u32; 2]) -> Result<Sample, String> {
+        let mut r = crate::chunks::Fields::new(&record[1..]);
+        let ranges_mm = (0..beams).map(|_| r.u16()).collect();
+        let goal_direction = r.f32();
+        let set = r.u16();
+        let theta: [f32; DIM] = std::array::from_fn(|_| r.f32());
+        let value = r.f32();
+        let level = r.u16();
+        let action = match record[0] {
+            0 => Action::Set(set),
+            1 => Action::Theta(theta),
+            k => return Err(format!("an action of kind {k}, expected 0 (index) or 1 (θ)")),
+        };
+        Ok(Sample { obs: CompactObservation { ranges_mm, goal_direction }, action, value, level })
+    }
+}
+
 /// A batch of uniform random observations, sets, θ and feedback (tests of the update paths).
 #[cfg(test)]
 pub(crate) fn random_batch(size: usize, sets: usize, levels: usize, rng: &mut impl Rng) -> Batch {
@@ -159,6 +209,29 @@ mod tests {
             value: v,
             level: 0,
         }
+    }
+
+    #[test]
+    fn samples_survive_a_chunk_record_bit_for_bit() {
+        use crate::chunks::ChunkRecord;
+        let mut a = sample(1.25);
+        a.obs.ranges_mm[7] = 65535;
+        a.obs.goal_direction = -0.1;
+        a.level = 2;
+        let b =
+            Sample { action: Action::Theta(std::array::from_fn(|i| i as f32 * -0.125)), ..sample(f32::MIN_POSITIVE) };
+        let dims = a.dims();
+        let mut bytes = Vec::new();
+        for s in [&a, &b] {
+            s.encode(&mut bytes);
+        }
+        let len = Sample::record_len(dims);
+        assert_eq!(bytes.len(), 2 * len);
+        let records: Vec<Sample> = bytes.chunks(len).map(|r| Sample::decode(r, dims).unwrap()).collect();
+        assert_eq!(records, vec![a, b]);
+        let mut bad = bytes[..len].to_vec();
+        bad[0] = 9;
+        assert!(Sample::decode(&bad, dims).unwrap_err().contains("kind 9"));
     }
 
     #[test]

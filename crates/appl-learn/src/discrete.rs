@@ -70,6 +70,15 @@ impl DiscreteApple {
 
     /// One gradient step on [`Self::loss`], with the hand-written passes of `dense` (the same
     /// step as [`Self::update_autodiff`] to rounding, tested); returns the loss.
+    pub(crate) fn optimizers(&self) -> Vec<(&'static str, &Adam)> {
+        vec![("feedback", &self.opt)]
+    }
+
+    /// Its optimiser, named for [`crate::policy::LearnerState`].
+    pub(crate) fn optimizers_mut(&mut self) -> Vec<(&'static str, &mut Adam)> {
+        vec![("feedback", &mut self.opt)]
+    }
+
     pub fn update(&mut self, batch: &Batch) -> Result<f32> {
         let (b, w, sets) = (batch.size, self.head.width(), self.sets);
         let s = &mut self.scratch;

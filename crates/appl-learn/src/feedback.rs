@@ -454,6 +454,16 @@ impl<R: Rng + Send> Oracle<R> {
         Oracle { cfg, rng, history: Default::default() }
     }
 
+    /// Its generator and the values it still owes (the delay line), for an exact resume.
+    pub fn state(&self) -> (&R, Vec<f32>) {
+        (&self.rng, self.history.iter().copied().collect())
+    }
+
+    /// An oracle that goes on from [`Oracle::state`].
+    pub fn restored(cfg: OracleConfig, rng: R, history: Vec<f32>) -> Self {
+        Oracle { cfg, rng, history: history.into() }
+    }
+
     /// The noiseless oracle value at a moment.
     pub fn value(at: &Moment) -> f32 {
         (at.velocity * at.local_goal_direction.cos()) as f32

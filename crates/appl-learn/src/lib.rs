@@ -1,11 +1,12 @@
 //! APPLE (Wang, Xiao, Warnell, Stone, RA-L 2021): learning a planner's parameter policy from
-//! evaluative feedback. Pure computation: no files, sockets or clocks (checkpoints are the one
-//! module that writes, and it does so atomically).
+//! evaluative feedback. Pure computation: no files, sockets or clocks (checkpoints and their
+//! append-only chunks are the modules that write, and they do so atomically).
 
 pub mod appli;
 pub mod appli_train;
 pub mod applr;
 pub mod checkpoint;
+pub mod chunks;
 pub mod context;
 pub mod continuous;
 pub mod dataset;

@@ -62,6 +62,49 @@ impl Adam {
         Ok(())
     }
 
+    /// Its state for an exact resume: the step count, and each variable's first and second
+    /// moments as tensors named `{prefix}.m.{i}` / `{prefix}.v.{i}` (i: the variable's index).
+    pub fn export(
+        &self,
+        prefix: &str,
+        into: &mut std::collections::HashMap<String, candle_core::Tensor>,
+    ) -> Result<u64> {
+        for (i, (var, (m, v))) in self.vars.iter().zip(&self.moments).enumerate() {
+            let shape = var.as_tensor().shape();
+            into.insert(
+                format!("{prefix}.m.{i}"),
+                candle_core::Tensor::from_slice(m, shape, &candle_core::Device::Cpu)?,
+            );
+            into.insert(
+                format!("{prefix}.v.{i}"),
+                candle_core::Tensor::from_slice(v, shape, &candle_core::Device::Cpu)?,
+            );
+        }
+        Ok(self.step_t as u64)
+    }
+
+    /// Restores what [`Adam::export`] saved; a missing tensor or another shape names the tensor.
+    pub fn import(
+        &mut self,
+        prefix: &str,
+        from: &std::collections::HashMap<String, candle_core::Tensor>,
+        step: u64,
+    ) -> std::result::Result<(), String> {
+        for (i, (var, (m, v))) in self.vars.iter().zip(&mut self.moments).enumerate() {
+            for (kind, into) in [("m", &mut *m), ("v", &mut *v)] {
+                let name = format!("{prefix}.{kind}.{i}");
+                let t = from.get(&name).ok_or_else(|| format!("tensor `{name}` is missing"))?;
+                if t.dims() != var.dims() {
+                    return Err(format!("tensor `{name}` has shape {:?}, expected {:?}", t.dims(), var.dims()));
+                }
+                *into =
+                    t.flatten_all().and_then(|t| t.to_vec1::<f32>()).map_err(|e| format!("tensor `{name}`: {e}"))?;
+            }
+        }
+        self.step_t = usize::try_from(step).map_err(|_| format!("{prefix}: step count {step} is out of range"))?;
+        Ok(())
+    }
+
     fn next_coefficients(&mut self) -> Coefficients {
         self.step_t += 1;
         let p = &self.params;

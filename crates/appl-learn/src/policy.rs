@@ -11,9 +11,10 @@ use crate::nets::Vars;
 use crate::observation::{Normalization, OBS_DIM};
 use appl_nav::navigator::NavObservation;
 use appl_nav::params::{DIM, PARAMS, ParamSet};
-use candle_core::Result;
+use candle_core::{Result, Tensor};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::str::FromStr;
 
@@ -133,6 +134,63 @@ impl Learner {
             Learner::Continuous(c) => &c.vars,
         }
     }
+
+    fn optimizers(&self) -> Vec<(&'static str, &crate::optim::Adam)> {
+        match self {
+            Learner::Discrete(d) => d.optimizers(),
+            Learner::Continuous(c) => c.optimizers(),
+        }
+    }
+
+    fn optimizers_mut(&mut self) -> Vec<(&'static str, &mut crate::optim::Adam)> {
+        match self {
+            Learner::Discrete(d) => d.optimizers_mut(),
+            Learner::Continuous(c) => c.optimizers_mut(),
+        }
+    }
+
+    /// A copy of everything its next update depends on, for an exact resume.
+    pub fn state(&self) -> Result<LearnerState> {
+        let mut tensors = HashMap::new();
+        for (name, var) in &self.vars().named {
+            tensors.insert(format!("weights.{name}"), var.as_tensor().copy()?);
+        }
+        let mut steps = BTreeMap::new();
+        for (name, opt) in self.optimizers() {
+            steps.insert(name.to_string(), opt.export(&format!("adam.{name}"), &mut tensors)?);
+        }
+        Ok(LearnerState { tensors, steps })
+    }
+
+    /// Continues from `state` ([`Learner::state`] of a learner of the same shape); an error names
+    /// the missing or misshapen tensor.
+    pub fn restore(&mut self, state: &LearnerState) -> std::result::Result<(), String> {
+        let weights: HashMap<String, Tensor> = state
+            .tensors
+            .iter()
+            .filter_map(|(n, t)| n.strip_prefix("weights.").map(|n| (n.to_string(), t.clone())))
+            .collect();
+        self.vars().load(&weights)?;
+        let mut names = Vec::new();
+        for (name, opt) in self.optimizers_mut() {
+            let step =
+                *state.steps.get(name).ok_or_else(|| format!("the step count of optimiser `{name}` is missing"))?;
+            opt.import(&format!("adam.{name}"), &state.tensors, step)?;
+            names.push(name);
+        }
+        if let Some(extra) = state.steps.keys().find(|k| !names.contains(&k.as_str())) {
+            return Err(format!("optimiser `{extra}` does not belong to this learner"));
+        }
+        Ok(())
+    }
+}
+
+/// A learner's whole state at a round boundary: its weights (`weights.NAME`), each optimiser's
+/// moments (`adam.OPTIMISER.m.I`, `….v.I`) and step count.
+#[derive(Clone, Debug)]
+pub struct LearnerState {
+    pub tensors: HashMap<String, Tensor>,
+    pub steps: BTreeMap<String, u64>,
 }
 
 /// How a policy acts.

@@ -98,6 +98,33 @@ pub struct Transition {
     pub discount: f32,
 }
 
+/// A transition as a checkpoint's replay chunk stores it: obs, action, return, next obs and
+/// discount, all f32 little-endian; the header's sizes are the observation and action widths.
+impl crate::chunks::ChunkRecord for Transition {
+    const MAGIC: [u8; 8] = *b"appl-rb1";
+
+    fn dims(&self) -> [u32; 2] {
+        [self.obs.len() as u32, self.action.len() as u32]
+    }
+
+    fn record_len([obs, act]: [u32; 2]) -> usize {
+        4 * (2 * obs as usize + act as usize + 2)
+    }
+
+    fn encode(&self, out: &mut Vec<u8>) {
+        for v in self.obs.iter().chain(&self.action).chain([&self.ret]).chain(&self.next_obs).chain([&self.discount]) {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+
+    fn decode(record: &[u8], [obs, act]: [u32; 2]) -> std::result::Result<Transition, String> {
+        let mut r = crate::chunks::Fields::new(record);
+        let mut take = |n: u32| (0..n).map(|_| r.f32()).collect::<Vec<f32>>();
+        let (o, a, ret, next, discount) = (take(obs), take(act), take(1), take(obs), take(1));
+        Ok(Transition { obs: o, action: a, ret: ret[0], next_obs: next, discount: discount[0] })
+    }
+}
+
 /// Turns a stream of one-step transitions into n-step ones.
 #[derive(Clone, Debug)]
 pub struct NStep {
@@ -385,6 +412,36 @@ impl Td3 {
     /// One critic step, and every `policy_delay` steps an actor step and the target updates,
     /// with the hand-written passes of `dense` (the same steps as [`Self::update_autodiff`] to
     /// rounding, and the same random numbers, tested).
+    /// A copy of everything its next update depends on (weights and targets, both optimisers'
+    /// moments, the critic step count that schedules the delayed actor updates).
+    pub fn state(&self) -> Result<crate::policy::LearnerState> {
+        let mut tensors = std::collections::HashMap::new();
+        for (name, var) in &self.vars.named {
+            tensors.insert(format!("weights.{name}"), var.as_tensor().copy()?);
+        }
+        let mut steps = std::collections::BTreeMap::new();
+        steps.insert("actor".to_string(), self.actor_opt.export("adam.actor", &mut tensors)?);
+        steps.insert("critic".to_string(), self.critic_opt.export("adam.critic", &mut tensors)?);
+        steps.insert("critic_steps".to_string(), self.steps);
+        Ok(crate::policy::LearnerState { tensors, steps })
+    }
+
+    /// Continues from [`Td3::state`] of an agent of the same shape.
+    pub fn restore(&mut self, state: &crate::policy::LearnerState) -> std::result::Result<(), String> {
+        let weights: std::collections::HashMap<String, Tensor> = state
+            .tensors
+            .iter()
+            .filter_map(|(n, t)| n.strip_prefix("weights.").map(|n| (n.to_string(), t.clone())))
+            .collect();
+        self.vars.load(&weights)?;
+        let step =
+            |name: &str| state.steps.get(name).copied().ok_or_else(|| format!("the step count `{name}` is missing"));
+        self.actor_opt.import("adam.actor", &state.tensors, step("actor")?)?;
+        self.critic_opt.import("adam.critic", &state.tensors, step("critic")?)?;
+        self.steps = step("critic_steps")?;
+        Ok(())
+    }
+
     pub fn update(&mut self, b: &Td3Batch, rng: &mut impl Rng) -> Result<Td3Stats> {
         let c = &self.config;
         let (n, obs, act) = (b.size, self.obs_dim, self.act_dim);

@@ -7,13 +7,20 @@
 //! for the data gathered so far. At the end of the round the new samples join the dataset in
 //! collector order and the policy is copied again. Nothing depends on timing, so a run is a
 //! function of its spec (seed and thread count included).
+//!
+//! A run can stop at any round boundary and go on exactly as if it never stopped
+//! ([`Start::Exact`]): each round hands its observer the samples it added and the
+//! [`RoundState`] — counters, generators, and for each collector the θ of every period of the
+//! episode it is driving. A resumed collector rebuilds that episode by driving it again from its
+//! seed with those θ (an episode is a function of its seed and its θ), rather than storing the
+//! simulator and the navigation stack.
 
 use crate::continuous::ContinuousRates;
 use crate::dataset::{Dataset, Sample};
 use crate::feedback::{FeedbackScale, FeedbackSource, Levels, Moment, Oracle, OracleConfig};
 use crate::head::Head;
 use crate::observation::{BEAMS, Normalization};
-use crate::policy::{Explore, Learner, Method, Policy, UpdateStats};
+use crate::policy::{Explore, Learner, LearnerState, Method, Policy, UpdateStats};
 use appl_nav::move_base::NavConfig;
 use appl_nav::navigator::{Drive, Navigator};
 use appl_nav::params::ParamSet;
@@ -239,6 +246,83 @@ struct Collector {
     oracle: Oracle<Xoshiro256PlusPlus>,
     episode: u64,
     stream_seed: u64,
+    /// θ of each period of the episode in flight: what a resume drives again to rebuild it.
+    in_flight: Vec<ParamSet>,
+}
+
+/// A run's state at a round boundary, beside the learner's ([`LearnerState`]) and the dataset's
+/// samples: everything the next round depends on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoundState {
+    pub progress: Progress,
+    pub learn_rng: Xoshiro256PlusPlus,
+    /// Updates due but not made yet (the next round's learner makes them).
+    pub pending_updates: u64,
+    /// Updates made since the dataset began.
+    pub updates_done: u64,
+    /// Samples that arrived once the dataset was past its warm-up.
+    pub fed_since_warm: u64,
+    /// Feedback signals collected before the dataset began (0 unless a resume from counters
+    /// alone restarted it empty).
+    pub dataset_origin: u64,
+    pub collectors: Vec<CollectorState>,
+}
+
+/// One collector's state at a round boundary.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CollectorState {
+    /// The episode it drives (or starts next, if `in_flight` is empty).
+    pub episode: u64,
+    pub choices_rng: Xoshiro256PlusPlus,
+    pub oracle_rng: Xoshiro256PlusPlus,
+    /// The oracle's delay line.
+    pub oracle_history: Vec<f32>,
+    /// θ of each period of that episode driven so far.
+    pub in_flight: Vec<ParamSet>,
+}
+
+/// Where a run starts.
+pub enum Start<'a> {
+    /// Nothing trained yet.
+    Fresh,
+    /// From a checkpoint's counters alone (checkpoints from before exact resume): collectors
+    /// start new episodes with generators derived from the episode count, and the dataset
+    /// starts empty.
+    Counters(Progress),
+    /// Exactly where a checkpoint left off: `state` as a round handed it to its observer, the
+    /// learner restored from its [`LearnerState`], and `samples` the dataset's samples in the
+    /// order they were pushed (the checkpoint's chunks, read as they are needed).
+    Exact { state: RoundState, samples: Samples<'a> },
+}
+
+/// Stored samples in the order they were pushed (an error names what was wrong with the store).
+pub type Samples<'a> = &'a mut dyn Iterator<Item = Result<Sample, String>>;
+
+/// What a round hands its observer.
+pub struct Round<'a> {
+    pub stats: &'a RoundStats,
+    /// The learner after this round (the model to save).
+    pub learner: &'a Learner,
+    /// The samples this round added to the dataset, in the order they were pushed.
+    pub new_samples: &'a [Sample],
+    /// The state the next round starts from.
+    pub state: &'a RoundState,
+    /// The learner the next round starts from, if it is not `learner`: the last round makes
+    /// the updates due for its own samples before the model is saved, which a run going on
+    /// past this budget would make during its next round instead.
+    pub resume_learner: Option<&'a LearnerState>,
+}
+
+impl Round<'_> {
+    /// The learner state to resume from.
+    pub fn learner_state(&self) -> candle_core::Result<LearnerState> {
+        match self.resume_learner {
+            Some(s) => Ok(s.clone()),
+            None => self.learner.state(),
+        }
+    }
 }
 
 #[derive(Default)]
@@ -265,7 +349,50 @@ impl Collector {
             oracle: Oracle::new(spec.hyper.oracle, stream(stream_seed, &[label("oracle"), resume_episode])),
             episode: resume_episode,
             stream_seed,
+            in_flight: Vec::new(),
         })
+    }
+
+    fn state(&self) -> CollectorState {
+        let (oracle_rng, oracle_history) = self.oracle.state();
+        CollectorState {
+            episode: self.episode,
+            choices_rng: self.rng.clone(),
+            oracle_rng: oracle_rng.clone(),
+            oracle_history,
+            in_flight: self.in_flight.clone(),
+        }
+    }
+
+    /// The collector `index` as `state` left it: the episode in flight is driven again from its
+    /// seed with the recorded θ (no policy, no oracle, no samples).
+    fn restore(spec: &TrainSpec, index: usize, state: &CollectorState) -> Result<Collector, TrainError> {
+        let mut c = Collector::new(spec, index, state.episode)?;
+        c.rng = state.choices_rng.clone();
+        c.oracle = Oracle::restored(spec.hyper.oracle, state.oracle_rng.clone(), state.oracle_history.clone());
+        if !state.in_flight.is_empty() {
+            let mut drive = c.start_episode(spec);
+            for theta in &state.in_flight {
+                appl_nav::navigator::Planner::set_params(&mut c.nav, theta)
+                    .map_err(|e| TrainError::Config(format!("resume: θ of the episode in flight: {e}")))?;
+                if drive.run_period(&mut c.sim, &mut c.nav) {
+                    return Err(TrainError::Config(format!(
+                        "resume: collector {index}'s episode {} ended before its {} recorded periods (the checkpoint does not match this build)",
+                        state.episode,
+                        state.in_flight.len()
+                    )));
+                }
+            }
+            c.drive = Some(drive);
+            c.in_flight = state.in_flight.clone();
+        }
+        Ok(c)
+    }
+
+    fn start_episode(&mut self, spec: &TrainSpec) -> Drive {
+        let seed = derive(self.stream_seed, &[label("episode"), self.episode]);
+        let world = &spec.worlds[(seed % spec.worlds.len() as u64) as usize];
+        Drive::start(world, &mut self.sim, &mut self.nav, seed, "train", false)
     }
 
     fn collect(
@@ -280,9 +407,7 @@ impl Collector {
         let mut x = vec![0.0f32; BEAMS + 1];
         for _ in 0..periods {
             if self.drive.is_none() {
-                let seed = derive(self.stream_seed, &[label("episode"), self.episode]);
-                let world = &spec.worlds[(seed % spec.worlds.len() as u64) as usize];
-                self.drive = Some(Drive::start(world, &mut self.sim, &mut self.nav, seed, "train", false));
+                self.drive = Some(self.start_episode(spec));
             }
             let drive = self.drive.as_mut().expect("started above");
             let obs = drive.observation(&self.nav);
@@ -292,6 +417,7 @@ impl Collector {
             appl_nav::navigator::Planner::set_params(&mut self.nav, &theta)
                 .map_err(|e| TrainError::Config(e.to_string()))?;
             let done = drive.run_period(&mut self.sim, &mut self.nav);
+            self.in_flight.push(theta);
             out.periods += 1;
             let end = drive.observation(&self.nav);
             let moment = Moment {
@@ -314,6 +440,7 @@ impl Collector {
                 out.collisions += record.collided as u64;
                 self.oracle.episode_ended();
                 self.episode += 1;
+                self.in_flight.clear();
             }
         }
         Ok(out)
@@ -416,23 +543,34 @@ impl From<String> for TrainError {
     }
 }
 
-/// Receives each round's statistics (and may save the learner); `Break` stops training.
+/// Receives each round (and may save the learner and what a resume needs); `Break` stops
+/// training.
 pub trait Observer {
-    fn round(&mut self, stats: &RoundStats, learner: &Learner) -> ControlFlow<()>;
+    fn round(&mut self, round: &Round<'_>) -> ControlFlow<()>;
 }
 
+/// A closure that reads only the statistics and the learner.
 impl<F: FnMut(&RoundStats, &Learner) -> ControlFlow<()>> Observer for F {
-    fn round(&mut self, stats: &RoundStats, learner: &Learner) -> ControlFlow<()> {
-        self(stats, learner)
+    fn round(&mut self, round: &Round<'_>) -> ControlFlow<()> {
+        self(round.stats, round.learner)
     }
 }
 
-/// Trains `learner` until `spec.budget` feedback signals have been collected, starting from
-/// `progress` (zero for a fresh run, a checkpoint's counters to resume).
+/// An observer that reads the whole [`Round`].
+pub struct EveryRound<F>(pub F);
+
+impl<F: FnMut(&Round<'_>) -> ControlFlow<()>> Observer for EveryRound<F> {
+    fn round(&mut self, round: &Round<'_>) -> ControlFlow<()> {
+        (self.0)(round)
+    }
+}
+
+/// Trains `learner` until `spec.budget` feedback signals have been collected, from `start`.
+/// Returns the final counters.
 pub fn train(
     spec: &TrainSpec,
     learner: &mut Learner,
-    mut progress: Progress,
+    start: Start<'_>,
     observer: &mut dyn Observer,
 ) -> Result<Progress, TrainError> {
     let h = &spec.hyper;
@@ -449,29 +587,55 @@ pub fn train(
         return Err(TrainError::Config("no training worlds".into()));
     }
     let threads = spec.threads.max(1);
-    let resume_episode = progress.episodes;
-    let mut collectors =
-        (0..threads).map(|i| Collector::new(spec, i, resume_episode)).collect::<Result<Vec<_>, _>>()?;
-    // The dataset holds no more than the signals left to collect.
-    let capacity = h.dataset_capacity.min((spec.budget - progress.feedback.min(spec.budget)) as usize);
+    let (mut state, mut collectors, samples) = match start {
+        Start::Fresh => start_from_counters(spec, Progress::default())?,
+        Start::Counters(progress) => start_from_counters(spec, progress)?,
+        Start::Exact { state, samples } => {
+            let collectors = restore_collectors(&state.collectors, threads, |i, c| Collector::restore(spec, i, c))?;
+            (state, collectors, Some(samples))
+        }
+    };
+    // The dataset holds no more than the signals its run collects.
+    let capacity = h.dataset_capacity.min((spec.budget.saturating_sub(state.dataset_origin)) as usize);
     let mut dataset = Dataset::new(BEAMS, capacity);
+    if let Some(samples) = samples {
+        let expected = state.progress.feedback - state.dataset_origin;
+        let mut pushed = 0u64;
+        for s in samples {
+            let s = s.map_err(|e| TrainError::Config(format!("resume: the dataset: {e}")))?;
+            if s.obs.ranges_mm.len() != BEAMS {
+                return Err(TrainError::Config(format!(
+                    "resume: the dataset holds scans of {} beams, expected {BEAMS}",
+                    s.obs.ranges_mm.len()
+                )));
+            }
+            dataset.push(&s);
+            pushed += 1;
+        }
+        if pushed != expected {
+            return Err(TrainError::Config(format!(
+                "resume: the dataset holds {pushed} samples, the counters {expected}"
+            )));
+        }
+    }
     // Warm-up ends at `warmup_samples` (at least a batch), or once the dataset is full if it
     // can never hold that many: a run or resume with less budget left still learns.
     let warm = h.warmup_samples.max(h.batch_size).min(capacity);
-    let mut learn_rng: Xoshiro256PlusPlus = stream(spec.seed, &[label("learner"), progress.rounds]);
     let mut policy = learner.policy()?;
-    let (mut pending_updates, mut updates_done, mut fed_since_warm) = (0u64, 0u64, 0u64);
-    while progress.feedback < spec.budget {
+    let mut result = state.progress.clone();
+    while state.progress.feedback < spec.budget {
+        let progress = &mut state.progress;
         let epsilon = h.epsilon(progress.feedback, spec.budget);
         let explore = Explore::Train { epsilon };
         let left = spec.budget - progress.feedback;
         let periods = h.round_periods.min(left.div_ceil(threads as u64) as usize).max(1);
+        let (pending_updates, learn_rng) = (state.pending_updates, &mut state.learn_rng);
         let (collected, updates) = std::thread::scope(|s| {
             let learner_job = s.spawn(|| -> Result<Vec<UpdateStats>, TrainError> {
                 let mut stats = Vec::with_capacity(pending_updates as usize);
                 for _ in 0..pending_updates {
-                    let batch = dataset.batch(h.batch_size, &h.normalization, &mut learn_rng);
-                    stats.push(learner.update(&batch, &mut learn_rng)?);
+                    let batch = dataset.batch(h.batch_size, &h.normalization, learn_rng);
+                    stats.push(learner.update(&batch, learn_rng)?);
                 }
                 Ok(stats)
             });
@@ -483,7 +647,8 @@ pub fn train(
         let mut updates = updates?;
         let mut stats =
             RoundStats { epsilon, level_counts: vec![0; h.levels.count().unwrap_or(0)], ..Default::default() };
-        let (mut fed, mut sum_e, mut ended, mut succ, mut succ_time) = (0u64, 0f64, 0u64, 0u64, 0f64);
+        let (mut sum_e, mut ended, mut succ, mut succ_time) = (0f64, 0u64, 0u64, 0f64);
+        let mut new_samples = Vec::new();
         for c in collected {
             let c = c?;
             for s in &c.samples {
@@ -493,34 +658,42 @@ pub fn train(
                     *n += 1;
                 }
             }
-            fed += c.samples.len() as u64;
+            new_samples.extend(c.samples);
             progress.periods += c.periods;
             ended += c.episodes;
             succ += c.successes;
             succ_time += c.success_time;
             progress.collisions += c.collisions;
         }
+        let fed = new_samples.len() as u64;
         progress.feedback += fed;
         progress.episodes += ended;
         progress.successes += succ;
         progress.rounds += 1;
         // Updates are due for the samples that arrived once the dataset was past warm-up
-        // (a resumed run starts with an empty dataset and warms up again).
+        // (a resume from counters alone starts with an empty dataset and warms up again).
         if dataset.len() >= warm {
-            fed_since_warm += fed;
+            state.fed_since_warm += fed;
         }
-        let due = (h.updates_per_sample * fed_since_warm as f64).floor() as u64;
-        if progress.feedback >= spec.budget {
-            // The last round: no next round will make the updates due for its samples, so
-            // make them now, before the observer sees (and may save) the final learner.
-            for _ in updates_done + updates.len() as u64..due {
-                let batch = dataset.batch(h.batch_size, &h.normalization, &mut learn_rng);
-                updates.push(learner.update(&batch, &mut learn_rng)?);
-            }
-        }
+        let due = (h.updates_per_sample * state.fed_since_warm as f64).floor() as u64;
+        state.updates_done += updates.len() as u64;
         progress.updates += updates.len() as u64;
-        updates_done += updates.len() as u64;
-        pending_updates = due.saturating_sub(updates_done);
+        state.pending_updates = due.saturating_sub(state.updates_done);
+        let mut model_progress = state.progress.clone();
+        let mut resume_learner = None;
+        if model_progress.feedback >= spec.budget && state.pending_updates > 0 {
+            // The last round: no next round will make the updates due for its samples, so
+            // make them now, before the observer sees (and may save) the final learner. The
+            // state keeps the learner, generator and counters from before them: a run going on
+            // past this budget makes them in its next round, as one that never stopped would.
+            resume_learner = Some(learner.state()?);
+            let mut rng = state.learn_rng.clone();
+            for _ in 0..state.pending_updates {
+                let batch = dataset.batch(h.batch_size, &h.normalization, &mut rng);
+                updates.push(learner.update(&batch, &mut rng)?);
+            }
+            model_progress.updates += state.pending_updates;
+        }
         let mean = |f: fn(&UpdateStats) -> f32| {
             if updates.is_empty() { f32::NAN } else { updates.iter().map(f).sum::<f32>() / updates.len() as f32 }
         };
@@ -532,13 +705,57 @@ pub fn train(
         stats.success_rate = if ended > 0 { succ as f32 / ended as f32 } else { f32::NAN };
         stats.mean_time_s = if succ > 0 { (succ_time / succ as f64) as f32 } else { f32::NAN };
         stats.dataset_len = dataset.len();
-        stats.progress = progress.clone();
+        stats.progress = model_progress.clone();
+        state.collectors = collectors.iter().map(Collector::state).collect();
         policy = learner.policy()?;
-        if observer.round(&stats, learner).is_break() {
+        result = model_progress;
+        let round = Round {
+            stats: &stats,
+            learner,
+            new_samples: &new_samples,
+            state: &state,
+            resume_learner: resume_learner.as_ref(),
+        };
+        if observer.round(&round).is_break() {
             break;
         }
     }
-    Ok(progress)
+    Ok(result)
+}
+
+/// Collectors as a checkpoint left them, one per thread (APPLE's and APPLR's alike).
+pub(crate) fn restore_collectors<S, C>(
+    states: &[S],
+    threads: usize,
+    restore: impl Fn(usize, &S) -> Result<C, TrainError>,
+) -> Result<Vec<C>, TrainError> {
+    if states.len() != threads {
+        return Err(TrainError::Config(format!(
+            "resume: the checkpoint has {} collectors, this run {threads} threads (the weights depend on the thread count)",
+            states.len()
+        )));
+    }
+    states.iter().enumerate().map(|(i, c)| restore(i, c)).collect()
+}
+
+/// A run's start from counters alone: collectors on new episodes, generators derived from the
+/// counters, an empty dataset.
+fn start_from_counters<'a>(
+    spec: &TrainSpec,
+    progress: Progress,
+) -> Result<(RoundState, Vec<Collector>, Option<Samples<'a>>), TrainError> {
+    let collectors =
+        (0..spec.threads.max(1)).map(|i| Collector::new(spec, i, progress.episodes)).collect::<Result<Vec<_>, _>>()?;
+    let state = RoundState {
+        learn_rng: stream(spec.seed, &[label("learner"), progress.rounds]),
+        pending_updates: 0,
+        updates_done: 0,
+        fed_since_warm: 0,
+        dataset_origin: progress.feedback,
+        collectors: collectors.iter().map(Collector::state).collect(),
+        progress,
+    };
+    Ok((state, collectors, None))
 }
 
 /// Offline training on a fixed dataset (e.g. a recorded teaching session): `updates` minibatch

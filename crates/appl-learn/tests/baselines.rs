@@ -138,8 +138,7 @@ fn tiny_worlds() -> std::sync::Arc<Vec<appl_world::World>> {
 
 #[test]
 fn an_applr_run_is_a_function_of_its_seed_and_thread_count() {
-    use appl_learn::applr::{ApplrHyper, ApplrSpec, train_applr};
-    use appl_learn::train::Progress;
+    use appl_learn::applr::{ApplrHyper, ApplrSpec, ApplrStart, train_applr};
     let mut hyper = ApplrHyper { warmup_steps: 12, round_steps: 6, ..ApplrHyper::default() };
     hyper.td3.hidden = vec![16, 16];
     hyper.td3.batch_size = 8;
@@ -157,8 +156,8 @@ fn an_applr_run_is_a_function_of_its_seed_and_thread_count() {
         let s = spec(seed);
         let mut agent = s.hyper.agent(seed).unwrap();
         let mut rounds = 0;
-        let p = train_applr(&s, &mut agent, Progress::default(), &mut |r, _| {
-            assert!(r.mean_reward.is_finite());
+        let p = train_applr(&s, &mut agent, ApplrStart::Fresh, &mut |v| {
+            assert!(v.round.mean_reward.is_finite());
             rounds += 1;
             std::ops::ControlFlow::Continue(())
         })
@@ -198,4 +197,61 @@ fn appli_collection_does_not_depend_on_the_thread_count() {
     assert_eq!(a.len(), 120);
     assert_eq!(a, b);
     assert_eq!(ca, cb);
+}
+
+#[test]
+fn an_applr_run_stopped_at_a_round_and_resumed_ends_with_the_same_weights() {
+    use appl_learn::applr::{ApplrHyper, ApplrSpec, ApplrStart, ApplrState, train_applr};
+    use appl_learn::td3::Transition;
+    let mut hyper = ApplrHyper { warmup_steps: 12, round_steps: 6, ..ApplrHyper::default() };
+    hyper.td3.hidden = vec![16, 16];
+    hyper.td3.batch_size = 8;
+    let spec = ApplrSpec {
+        hyper,
+        worlds: tiny_worlds(),
+        sim: appl_sim::SimConfig::default(),
+        nav: appl_nav::move_base::NavConfig::default(),
+        initial: appl_nav::params::ParamSet::default_dwa(),
+        budget: 60,
+        seed: 5,
+        threads: 2,
+    };
+    let weights = |a: &appl_learn::td3::Td3| -> Vec<Vec<f32>> {
+        a.vars.named.iter().map(|(_, v)| v.as_tensor().flatten_all().unwrap().to_vec1().unwrap()).collect()
+    };
+    // Stops after round `stop` (never, if 0) or goes on from `from`; returns the final agent and
+    // what a checkpoint of the last round seen would keep.
+    type Kept = (ApplrState, appl_learn::policy::LearnerState, Vec<Transition>);
+    let run = |from: Option<&Kept>, stop: u64| {
+        let mut agent = spec.hyper.agent(spec.seed).unwrap();
+        let mut buffer: Vec<Transition> = from.map(|k| k.2.clone()).unwrap_or_default();
+        let mut kept = None;
+        let mut replay;
+        let start = match from {
+            None => ApplrStart::Fresh,
+            Some(k) => {
+                agent.restore(&k.1).unwrap();
+                replay = k.2.clone().into_iter().map(Ok);
+                ApplrStart::Exact { state: k.0.clone(), transitions: &mut replay }
+            }
+        };
+        train_applr(&spec, &mut agent, start, &mut |v| {
+            buffer.extend_from_slice(v.new_transitions);
+            kept = Some((v.state.clone(), v.agent.state().unwrap(), buffer.clone()));
+            if v.round.progress.rounds == stop {
+                std::ops::ControlFlow::Break(())
+            } else {
+                std::ops::ControlFlow::Continue(())
+            }
+        })
+        .unwrap();
+        (weights(&agent), kept.unwrap())
+    };
+    let (whole, _) = run(None, 0);
+    // Round 3 ends inside the random warm-up's last steps and with episodes in flight.
+    let (_, stopped) = run(None, 3);
+    assert!(stopped.0.collectors.iter().any(|c| !c.in_flight.is_empty()), "nothing in flight");
+    assert!(stopped.0.random_warmup);
+    let (resumed, _) = run(Some(&stopped), 0);
+    assert_eq!(resumed, whole, "stopped after round 3 and resumed");
 }

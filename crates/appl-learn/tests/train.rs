@@ -4,7 +4,7 @@ use appl_learn::checkpoint::{self, CheckpointError, MethodHyper, Model, ModelCar
 use appl_learn::feedback::{BinScheme, FeedbackScale, Levels};
 use appl_learn::observation::OBS_DIM;
 use appl_learn::policy::{Explore, Learner, Method};
-use appl_learn::train::{Hyper, Progress, RoundStats, TrainError, TrainSpec, bin_sample, bin_sets, train};
+use appl_learn::train::{Hyper, Progress, RoundStats, Start, TrainError, TrainSpec, bin_sample, bin_sets, train};
 use appl_nav::move_base::NavConfig;
 use appl_nav::params::ParamSet;
 use appl_sim::SimConfig;
@@ -34,7 +34,7 @@ fn spec(method: Method, levels: Levels, budget: u64, seed: u64) -> TrainSpec {
 fn run(spec: &TrainSpec) -> (Learner, Progress, Vec<RoundStats>) {
     let mut learner = spec.hyper.learner(spec.library.len(), spec.seed).unwrap();
     let mut rounds = Vec::new();
-    let progress = train(spec, &mut learner, Progress::default(), &mut |s: &RoundStats, _: &Learner| {
+    let progress = train(spec, &mut learner, Start::Fresh, &mut |s: &RoundStats, _: &Learner| {
         rounds.push(s.clone());
         ControlFlow::Continue(())
     })
@@ -84,6 +84,7 @@ fn card(spec: &TrainSpec, progress: Progress) -> ModelCard {
         weights: String::new(),
         weights_bytes: 0,
         weights_fnv1a: String::new(),
+        resume: None,
     }
 }
 
@@ -148,7 +149,7 @@ fn accounting_spec(budget: u64, warmup_samples: usize, updates_per_sample: f64, 
 /// Continues `learner` from `start` and returns the final counters and every round's stats.
 fn run_from(spec: &TrainSpec, learner: &mut Learner, start: Progress) -> (Progress, Vec<RoundStats>) {
     let mut rounds = Vec::new();
-    let progress = train(spec, learner, start, &mut |s: &RoundStats, _: &Learner| {
+    let progress = train(spec, learner, Start::Counters(start), &mut |s: &RoundStats, _: &Learner| {
         rounds.push(s.clone());
         ControlFlow::Continue(())
     })
@@ -336,4 +337,118 @@ fn a_card_from_before_bin_schemes_reads_as_equal_bins_over_0_to_2() {
         loaded.policy.act(&x, Explore::None, &mut r).unwrap()
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// Exact resume (issue 16, item 5): a run stopped at a round boundary and started again from
+// what that round handed its observer ends with the same weights, bit for bit.
+
+/// What a checkpoint would keep of a run stopped after the round where `stop` says so.
+struct Stopped {
+    state: appl_learn::train::RoundState,
+    learner: appl_learn::policy::LearnerState,
+    samples: Vec<appl_learn::dataset::Sample>,
+}
+
+fn run_until(spec: &TrainSpec, start: Option<&Stopped>, stop: impl Fn(&RoundStats) -> bool) -> (Learner, Stopped) {
+    use appl_learn::train::{EveryRound, Round};
+    let mut learner = spec.hyper.learner(spec.library.len(), spec.seed).unwrap();
+    let mut samples: Vec<_> = start.map(|s| s.samples.clone()).unwrap_or_default();
+    let mut kept = None;
+    let mut replay;
+    let begin = match start {
+        None => Start::Fresh,
+        Some(s) => {
+            learner.restore(&s.learner).unwrap();
+            replay = s.samples.clone().into_iter().map(Ok);
+            Start::Exact { state: s.state.clone(), samples: &mut replay }
+        }
+    };
+    train(
+        spec,
+        &mut learner,
+        begin,
+        &mut EveryRound(|r: &Round<'_>| {
+            samples.extend_from_slice(r.new_samples);
+            kept =
+                Some(Stopped { state: r.state.clone(), learner: r.learner_state().unwrap(), samples: samples.clone() });
+            if stop(r.stats) { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+        }),
+    )
+    .unwrap();
+    (learner, kept.expect("at least one round"))
+}
+
+#[test]
+fn a_run_stopped_at_any_round_and_resumed_ends_with_the_same_weights() {
+    for (method, levels) in [(Method::Discrete, Levels::Discrete(3)), (Method::Continuous, Levels::Continuous)] {
+        let s = spec(method, levels, 100, 11);
+        let (whole, _) = run_until(&s, None, |_| false);
+        // Stopped after its second round (episodes are in flight then: they last longer than
+        // a round), resumed with the same budget.
+        let (_, stopped) = run_until(&s, None, |r| r.progress.rounds == 2);
+        assert!(stopped.state.collectors.iter().any(|c| !c.in_flight.is_empty()), "{method}: nothing in flight");
+        assert_eq!(stopped.samples.len() as u64, stopped.state.progress.feedback);
+        let (resumed, _) = run_until(&s, Some(&stopped), |_| false);
+        assert_eq!(weights(&resumed), weights(&whole), "{method}: stopped after round 2 and resumed");
+    }
+}
+
+#[test]
+fn a_continuous_run_to_half_the_budget_continued_to_the_whole_equals_one_run() {
+    // Continuous APPLE has no schedule over the budget (discrete APPLE's ε decays over it), so
+    // a run to 40 continued to 100 is the run to 100. 40 is a multiple of a round's 20 signals.
+    let whole_spec = spec(Method::Continuous, Levels::Continuous, 100, 12);
+    let (whole, _) = run_until(&whole_spec, None, |_| false);
+    let half_spec = TrainSpec { budget: 40, ..whole_spec.clone() };
+    let (half, stopped) = run_until(&half_spec, None, |_| false);
+    // The half run made the updates due for its last round's samples; the state holds the
+    // learner from before them, as the next round of the whole run starts from it.
+    assert!(stopped.state.pending_updates > 0, "{:?}", stopped.state);
+    assert_ne!(weights(&half), weights(&Learner::Continuous(Box::new(restored(&whole_spec, &stopped)))));
+    let (continued, _) = run_until(&whole_spec, Some(&stopped), |_| false);
+    assert_eq!(weights(&continued), weights(&whole));
+}
+
+fn restored(spec: &TrainSpec, s: &Stopped) -> appl_learn::continuous::ContinuousApple {
+    let mut l = spec.hyper.learner(spec.library.len(), spec.seed).unwrap();
+    l.restore(&s.learner).unwrap();
+    match l {
+        Learner::Continuous(c) => *c,
+        Learner::Discrete(_) => unreachable!(),
+    }
+}
+
+#[test]
+fn a_resume_refuses_a_dataset_or_thread_count_that_does_not_match_its_state() {
+    let s = spec(Method::Discrete, Levels::Discrete(3), 60, 13);
+    let (_, mut stopped) = run_until(&s, None, |r| r.progress.rounds == 1);
+    let mut learner = s.hyper.learner(s.library.len(), s.seed).unwrap();
+    let mut fewer = stopped.samples[1..].iter().cloned().map(Ok);
+    let e = train(
+        &s,
+        &mut learner,
+        Start::Exact { state: stopped.state.clone(), samples: &mut fewer },
+        &mut |_: &RoundStats, _: &Learner| ControlFlow::Continue(()),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("holds 19 samples, the counters 20"), "{e}");
+    let mut broken = std::iter::once(Err("chunk 1: truncated".to_string()));
+    let e = train(
+        &s,
+        &mut learner,
+        Start::Exact { state: stopped.state.clone(), samples: &mut broken },
+        &mut |_: &RoundStats, _: &Learner| ControlFlow::Continue(()),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("chunk 1: truncated"), "{e}");
+    stopped.state.collectors.pop();
+    let mut all = stopped.samples.clone().into_iter().map(Ok);
+    let e = train(
+        &s,
+        &mut learner,
+        Start::Exact { state: stopped.state, samples: &mut all },
+        &mut |_: &RoundStats, _: &Learner| ControlFlow::Continue(()),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("1 collectors, this run 2 threads"), "{e}");
 }

@@ -88,6 +88,7 @@ async fn start_server(dir: &Path, speed: f64) -> String {
         weights: String::new(),
         weights_bytes: 0,
         weights_fnv1a: String::new(),
+        resume: None,
     };
     let app = server::spawn_session(session, log, ServeOptions { dir: dir.to_path_buf(), speed, card });
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();

@@ -3,10 +3,12 @@
 
 use crate::curve::{column, smooth};
 use crate::files::write_atomic;
-use crate::train::{Saver, TrainArgs, budget, new_card, progress_bar, same_physics, same_tier, thread_count};
+use crate::train::{
+    RecordChunks, Saver, TrainArgs, budget, exact_round, new_card, progress_bar, same_physics, same_tier, thread_count,
+};
 use anyhow::{Context, Result, bail};
 use appl_learn::appli_train::{AppliEpoch, AppliHyper, collect_contexts, fit_classifier};
-use appl_learn::applr::{ApplrHyper, ApplrRound, ApplrSpec, train_applr as applr_loop};
+use appl_learn::applr::{ApplrHyper, ApplrRound, ApplrSpec, ApplrStart, ApplrState, train_applr as applr_loop};
 use appl_learn::checkpoint::{self, MethodHyper, Model, appli_class_sets};
 use appl_learn::policy::Method;
 use appl_learn::train::Progress;
@@ -225,6 +227,19 @@ fn applr_chart(title: &str, rows: &[String]) -> Chart {
 }
 
 /// APPLR: TD3 by trial and error on the training worlds.
+/// Where `appl train --method applr` starts.
+#[allow(clippy::large_enum_variant)] // one per run, never moved in a loop
+enum ApplrResume {
+    Fresh,
+    /// A card from before exact resume: its counters (and weights) only.
+    Counters(Progress),
+    Exact {
+        state: ApplrState,
+        files: checkpoint::ResumeFiles<appl_learn::td3::Transition>,
+        chunks: Vec<checkpoint::FileRef>,
+    },
+}
+
 pub fn train_applr(args: &TrainArgs) -> Result<()> {
     let method = Method::Applr;
     let budget = budget(args, 20_000)?;
@@ -236,7 +251,7 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
         bail!("--from-samples trains APPLE from recorded feedback; APPLR learns by trial and error");
     }
     let nav = args.stack.nav()?;
-    let (mut agent, mut card, progress) = if args.resume {
+    let (mut agent, mut card, resume) = if args.resume {
         if let Some(l) = finished(&card_file, method, budget)? {
             println!(
                 "{} already has {} environment steps (≥ {budget}); nothing to train",
@@ -245,14 +260,41 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
             );
             return Ok(());
         }
-        let loaded = checkpoint::load(&card_file).with_context(|| format!("--resume from {}", out.display()))?;
-        let Model::Applr(agent) = loaded.model else {
-            bail!("--resume: {} holds {} ({}), not applr", card_file.display(), loaded.card.name, loaded.card.method);
+        let (_, saved) =
+            checkpoint::read_card(&card_file).with_context(|| format!("--resume from {}", out.display()))?;
+        if saved.method != method {
+            bail!("--resume: {} holds {} ({}), not applr", card_file.display(), saved.name, saved.method);
+        }
+        same_tier(&saved, nav.tier)?;
+        same_physics(&saved, args.stack.physics)?;
+        let resume = match &saved.resume {
+            Some(r) => {
+                let state: ApplrState = exact_round(&card_file, r, threads, |s: &ApplrState| s.collectors.len())?;
+                let files = checkpoint::read_resume(&card_file, r).context("--resume")?;
+                ApplrResume::Exact { state, files, chunks: r.chunks.clone() }
+            }
+            None => ApplrResume::Counters(saved.progress.clone()),
         };
-        same_tier(&loaded.card, nav.tier)?;
-        same_physics(&loaded.card, args.stack.physics)?;
-        let p = loaded.card.progress.clone();
-        (agent, loaded.card, p)
+        let agent = match &resume {
+            ApplrResume::Exact { files, .. } => {
+                let MethodHyper::Applr(h) = &saved.hyper else { unreachable!("an APPLR card") };
+                let mut agent = Box::new(h.agent(saved.seed)?);
+                agent.restore(&files.learner).map_err(|m| anyhow::anyhow!("--resume: {}: {m}", card_file.display()))?;
+                agent
+            }
+            _ => {
+                // A card from before exact resume: go on from its weights and counters.
+                let loaded =
+                    checkpoint::load(&card_file).with_context(|| format!("--resume from {}", out.display()))?;
+                let Model::Applr(agent) = loaded.model else { unreachable!("checked: an APPLR card") };
+                eprintln!(
+                    "note: {} predates exact resume: training goes on from its weights and counters, with new episodes and an empty replay buffer",
+                    card_file.display()
+                );
+                agent
+            }
+        };
+        (agent, saved, resume)
     } else {
         if card_file.exists() {
             bail!("{} already holds a model: pass --resume to continue it, or choose another --out", out.display());
@@ -269,7 +311,12 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
             threads,
             nav.tier,
         );
-        (agent, card, Progress::default())
+        (agent, card, ApplrResume::Fresh)
+    };
+    let progress = match &resume {
+        ApplrResume::Fresh => Progress::default(),
+        ApplrResume::Counters(p) => p.clone(),
+        ApplrResume::Exact { state, .. } => state.progress.clone(),
     };
     let MethodHyper::Applr(hyper) = card.hyper.clone() else { unreachable!("an APPLR card") };
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -296,7 +343,17 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
     let start = Instant::now();
     let wall_before = card.wall_s;
     let mut saver = Saver::new(args, &card_file, &card, budget, progress.feedback);
-    let progress = applr_loop(&spec, &mut agent, progress, &mut |r, agent| {
+    let mut transitions;
+    let (train_start, mut chunks) = match resume {
+        ApplrResume::Fresh => (ApplrStart::Fresh, RecordChunks::new("replay", Vec::new())),
+        ApplrResume::Counters(p) => (ApplrStart::Counters(p), RecordChunks::new("replay", Vec::new())),
+        ApplrResume::Exact { state, files, chunks } => {
+            transitions = files.records;
+            (ApplrStart::Exact { state, transitions: &mut transitions }, RecordChunks::new("replay", chunks))
+        }
+    };
+    let progress = applr_loop(&spec, &mut agent, train_start, &mut |view| {
+        let (r, agent) = (view.round, view.agent);
         let wall = wall_before + start.elapsed().as_secs_f64();
         rows.push(applr_row(r, wall));
         bar.set_position(r.progress.feedback);
@@ -308,7 +365,8 @@ pub fn train_applr(args: &TrainArgs) -> Result<()> {
             r.q_mean,
             100.0 * r.success_rate
         ));
-        saver.save_if_due(&r.progress, wall, &agent.vars, || {
+        let state = || Ok((agent.state()?, serde_json::to_value(view.state)?));
+        saver.save_resumable_if_due(&r.progress, wall, &agent.vars, view.new_transitions, &mut chunks, state, || {
             crate::curve::write(&out, APPLR_HEADER, &rows, &applr_chart(&title, &rows))
         })
     })?;

@@ -197,7 +197,7 @@ fn train_rate(
     budget: u64,
 ) -> Result<f64> {
     use appl_learn::feedback::Levels;
-    use appl_learn::train::{Hyper, Progress, TrainSpec, train};
+    use appl_learn::train::{Hyper, TrainSpec, train};
     let levels = match method {
         appl_learn::Method::Continuous => Levels::Continuous,
         _ => Levels::Discrete(3),
@@ -214,7 +214,9 @@ fn train_rate(
     };
     let mut learner = spec.hyper.learner(spec.library.len(), 0)?;
     let t0 = Instant::now();
-    let p = train(&spec, &mut learner, Progress::default(), &mut |_: &_, _: &_| std::ops::ControlFlow::Continue(()))?;
+    let p = train(&spec, &mut learner, appl_learn::train::Start::Fresh, &mut |_: &_, _: &_| {
+        std::ops::ControlFlow::Continue(())
+    })?;
     Ok(p.feedback as f64 / t0.elapsed().as_secs_f64())
 }
 
@@ -236,7 +238,7 @@ fn applr_train_rate(sim: &SimConfig, nav: &NavConfig, threads: usize, budget: u6
     };
     let mut agent = spec.hyper.agent(0)?;
     let t0 = Instant::now();
-    let p = train_applr(&spec, &mut agent, appl_learn::train::Progress::default(), &mut |_: &_, _: &_| {
+    let p = train_applr(&spec, &mut agent, appl_learn::applr::ApplrStart::Fresh, &mut |_: &_| {
         std::ops::ControlFlow::Continue(())
     })?;
     Ok(p.feedback as f64 / t0.elapsed().as_secs_f64())

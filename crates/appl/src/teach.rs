@@ -130,6 +130,7 @@ pub fn teach(args: &TeachArgs) -> Result<()> {
         weights: String::new(),
         weights_bytes: 0,
         weights_fnv1a: String::new(),
+        resume: None,
     };
     let session = TeachSession::new(cfg, learner, resume).map_err(anyhow::Error::msg)?;
     let app = server::spawn_session(session, log, ServeOptions { dir: dir.clone(), speed: args.speed, card });

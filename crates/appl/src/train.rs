@@ -4,9 +4,12 @@
 
 use anyhow::{Context, Result, bail};
 use appl_learn::checkpoint::{self, MethodHyper, Model, ModelCard, current_ranges};
+use appl_learn::chunks::{ChunkRecord, ChunkWriter};
 use appl_learn::feedback::{BinScheme, BinsChoice, Levels};
-use appl_learn::policy::{Learner, Method};
-use appl_learn::train::{Hyper, Progress, RoundStats, TrainSpec, train as train_loop};
+use appl_learn::policy::{LearnerState, Method};
+use appl_learn::train::{
+    EveryRound, Hyper, Progress, Round, RoundState, RoundStats, Start, TrainSpec, train as train_loop,
+};
 use appl_nav::params::ParamSet;
 use appl_world::spec::WorldSpec;
 use clap::Args;
@@ -203,23 +206,37 @@ impl Saver {
         Saver { card_file: card_file.to_path_buf(), card: card.clone(), every, budget, last_saved: done, error: None }
     }
 
-    /// Saves `vars` with the card's counters set to `progress` if a save is due, then runs
-    /// `also`; a failure is kept for [`Saver::finish`] and stops training.
-    pub fn save_if_due(
+    /// Saves the model (`vars`, the card's counters set to `progress`) with what an exact resume
+    /// needs if a save is due, then runs `also`; a failure is kept for [`Saver::finish`] and
+    /// stops training. `new_records` (a round's samples or transitions) join the open chunk
+    /// every round; a save seals the chunk and names it, with the learner's and the loop's state
+    /// that `state` gives.
+    #[allow(clippy::too_many_arguments)]
+    pub fn save_resumable_if_due<T: ChunkRecord>(
         &mut self,
         progress: &Progress,
         wall_s: f64,
         vars: &appl_learn::nets::Vars,
+        new_records: &[T],
+        chunks: &mut RecordChunks<T>,
+        state: impl FnOnce() -> Result<(LearnerState, serde_json::Value)>,
         also: impl FnOnce() -> Result<()>,
     ) -> ControlFlow<()> {
-        if progress.feedback - self.last_saved < self.every && progress.feedback < self.budget {
-            return ControlFlow::Continue(());
-        }
-        self.last_saved = progress.feedback;
-        let mut c = self.card.clone();
-        c.progress = progress.clone();
-        c.wall_s = wall_s;
-        match checkpoint::save(&self.card_file, &c, vars).map_err(anyhow::Error::from).and_then(|()| also()) {
+        let step = || -> Result<()> {
+            chunks.append(&self.card_file, new_records)?;
+            if progress.feedback - self.last_saved < self.every && progress.feedback < self.budget {
+                return Ok(());
+            }
+            self.last_saved = progress.feedback;
+            let sealed = chunks.seal()?;
+            let mut c = self.card.clone();
+            c.progress = progress.clone();
+            c.wall_s = wall_s;
+            let (learner, round) = state()?;
+            checkpoint::save_resumable(&self.card_file, &c, vars, &learner, progress.rounds, sealed, round)?;
+            also()
+        };
+        match step() {
             Ok(()) => ControlFlow::Continue(()),
             Err(e) => {
                 self.error = Some(e);
@@ -231,6 +248,73 @@ impl Saver {
     /// The save error that stopped training, if any.
     pub fn finish(self) -> Result<()> {
         self.error.map_or(Ok(()), |e| Err(e.context("saving the checkpoint")))
+    }
+}
+
+/// The training loop's state a card's `resume` holds, for a run on `threads` threads
+/// (`collectors` counts the state's collectors: one per thread it was trained with).
+pub fn exact_round<S: serde::de::DeserializeOwned>(
+    card_file: &Path,
+    resume: &checkpoint::ResumeCard,
+    threads: usize,
+    collectors: impl Fn(&S) -> usize,
+) -> Result<S> {
+    let state: S = serde_json::from_value(resume.round.clone())
+        .with_context(|| format!("--resume: {}: resume.round", card_file.display()))?;
+    let n = collectors(&state);
+    if n != threads {
+        bail!(
+            "--resume: {} was trained with --threads {n} (its weights depend on the thread count), this run would use {threads}; pass --threads {n}",
+            card_file.display()
+        );
+    }
+    Ok(state)
+}
+
+/// Where `appl train` starts an APPLE run.
+#[allow(clippy::large_enum_variant)] // one per run, never moved in a loop
+enum Resume {
+    Fresh,
+    /// A card from before exact resume: its counters (and weights) only.
+    Counters(Progress),
+    Exact {
+        state: RoundState,
+        files: checkpoint::ResumeFiles<appl_learn::dataset::Sample>,
+        chunks: Vec<checkpoint::FileRef>,
+    },
+}
+
+/// A run's dataset (or replay buffer) as checkpoint chunks: those sealed (named by the card)
+/// and the one being written.
+pub struct RecordChunks<T> {
+    stream: &'static str,
+    sealed: Vec<checkpoint::FileRef>,
+    open: Option<ChunkWriter<T>>,
+}
+
+impl<T: ChunkRecord> RecordChunks<T> {
+    /// The chunks of `stream` a checkpoint names (none for a fresh run).
+    pub fn new(stream: &'static str, sealed: Vec<checkpoint::FileRef>) -> RecordChunks<T> {
+        RecordChunks { stream, sealed, open: None }
+    }
+
+    fn append(&mut self, card_file: &Path, records: &[T]) -> Result<()> {
+        if records.is_empty() {
+            return Ok(());
+        }
+        if self.open.is_none() {
+            self.open = Some(ChunkWriter::create(card_file, self.stream, self.sealed.len() + 1)?);
+        }
+        self.open.as_mut().expect("opened above").append(records)?;
+        Ok(())
+    }
+
+    /// Seals the open chunk (if any); every chunk a card should name.
+    fn seal(&mut self) -> Result<&[checkpoint::FileRef]> {
+        if let Some(w) = self.open.take() {
+            self.sealed.push(w.seal()?);
+        }
+        Ok(&self.sealed)
     }
 }
 
@@ -295,26 +379,52 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     }
     let worlds = args.world.parse::<WorldSpec>()?.load()?;
     let nav = args.stack.nav()?;
-    let (mut learner, mut card, progress) = if args.resume {
-        let loaded = checkpoint::load(&card_file).with_context(|| format!("--resume from {}", out.display()))?;
-        let saved_levels = loaded.card.hyper.apple().map(|h| h.levels);
-        let (Model::Apple(learner), true) =
-            (loaded.model, loaded.card.method == method && saved_levels == Some(levels))
-        else {
+    let (mut learner, mut card, resume) = if args.resume {
+        let (_, saved) =
+            checkpoint::read_card(&card_file).with_context(|| format!("--resume from {}", out.display()))?;
+        let saved_levels = saved.hyper.apple().map(|h| h.levels);
+        if !(matches!(saved.method, Method::Discrete | Method::Continuous)
+            && saved.method == method
+            && saved_levels == Some(levels))
+        {
             bail!(
                 "--resume: {} holds {} ({}), not {} with {} levels",
                 card_file.display(),
-                loaded.card.name,
-                loaded.card.method,
+                saved.name,
+                saved.method,
                 method,
                 levels
             );
+        }
+        same_tier(&saved, nav.tier)?;
+        same_physics(&saved, args.stack.physics)?;
+        same_bins(args, &saved)?;
+        let resume = match &saved.resume {
+            Some(r) => {
+                let state: RoundState = exact_round(&card_file, r, threads, |s: &RoundState| s.collectors.len())?;
+                let files = checkpoint::read_resume(&card_file, r).context("--resume")?;
+                Resume::Exact { state, files, chunks: r.chunks.clone() }
+            }
+            None => Resume::Counters(saved.progress.clone()),
         };
-        same_tier(&loaded.card, nav.tier)?;
-        same_physics(&loaded.card, args.stack.physics)?;
-        same_bins(args, &loaded.card)?;
-        let p = loaded.card.progress.clone();
-        (learner, loaded.card, p)
+        let learner = match &resume {
+            Resume::Exact { files, .. } => {
+                let hyper = saved.hyper.apple().expect("an APPLE card");
+                let mut learner = hyper.learner(saved.library.len(), saved.seed)?;
+                learner
+                    .restore(&files.learner)
+                    .map_err(|m| anyhow::anyhow!("--resume: {}: {m}", card_file.display()))?;
+                learner
+            }
+            _ => {
+                // A card from before exact resume: go on from its weights and counters.
+                let loaded =
+                    checkpoint::load(&card_file).with_context(|| format!("--resume from {}", out.display()))?;
+                let Model::Apple(learner) = loaded.model else { unreachable!("checked: an APPLE card") };
+                learner
+            }
+        };
+        (learner, saved, resume)
     } else {
         if card_file.exists() {
             bail!("{} already holds a model: pass --resume to continue it, or choose another --out", out.display());
@@ -324,12 +434,23 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         let learner = hyper.learner(library.len(), args.seed)?;
         let card =
             new_card(args, model_name(method, levels), method, MethodHyper::Apple(hyper), library, threads, nav.tier);
-        (learner, card, Progress::default())
+        (learner, card, Resume::Fresh)
     };
+    let progress = match &resume {
+        Resume::Fresh => Progress::default(),
+        Resume::Counters(p) => p.clone(),
+        Resume::Exact { state, .. } => state.progress.clone(),
+    };
+    if let Resume::Counters(_) = resume {
+        eprintln!(
+            "note: {} predates exact resume: training goes on from its weights and counters, with new episodes and an empty dataset",
+            card_file.display()
+        );
+    }
     let curve_file = out.join("curve.csv");
     let title = format!("{} on {} (seed {})", card.name, card.worlds, card.seed);
     let hyper = card.hyper.apple().expect("an APPLE card").clone();
-    if progress.feedback >= budget {
+    if card.progress.feedback >= budget {
         let rows: Vec<String> = std::fs::read_to_string(&curve_file)
             .map(|t| t.lines().skip(1).map(String::from).collect())
             .unwrap_or_default();
@@ -367,9 +488,19 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     let start = Instant::now();
     let wall_before = card.wall_s;
     let mut saver = Saver::new(args, &card_file, &card, budget, progress.feedback);
+    let mut samples;
+    let (train_start, mut chunks) = match resume {
+        Resume::Fresh => (Start::Fresh, RecordChunks::new("dataset", Vec::new())),
+        Resume::Counters(p) => (Start::Counters(p), RecordChunks::new("dataset", Vec::new())),
+        Resume::Exact { state, files, chunks } => {
+            samples = files.records;
+            (Start::Exact { state, samples: &mut samples }, RecordChunks::new("dataset", chunks))
+        }
+    };
     // Samples per feedback level over this invocation (discrete feedback only).
     let mut level_totals: Vec<u64> = Vec::new();
-    let mut observer = |s: &RoundStats, learner: &Learner| -> ControlFlow<()> {
+    let mut observer = EveryRound(|round: &Round<'_>| -> ControlFlow<()> {
+        let s = round.stats;
         let wall = wall_before + start.elapsed().as_secs_f64();
         rows.push(curve_row(s, wall));
         level_totals.resize(s.level_counts.len(), 0);
@@ -388,11 +519,18 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             100.0 * s.success_rate,
             level_shares(&level_totals).map_or(String::new(), |l| format!("  levels {l}"))
         ));
-        saver.save_if_due(&s.progress, wall, learner.vars(), || {
-            crate::curve::write(&out, CURVE_HEADER, &rows, &curve_chart(&title, &rows, method))
-        })
-    };
-    let progress = train_loop(&spec, &mut learner, progress, &mut observer)?;
+        let state = || Ok((round.learner_state()?, serde_json::to_value(round.state)?));
+        saver.save_resumable_if_due(
+            &s.progress,
+            wall,
+            round.learner.vars(),
+            round.new_samples,
+            &mut chunks,
+            state,
+            || crate::curve::write(&out, CURVE_HEADER, &rows, &curve_chart(&title, &rows, method)),
+        )
+    });
+    let progress = train_loop(&spec, &mut learner, train_start, &mut observer)?;
     bar.finish();
     saver.finish()?;
     let wall = start.elapsed().as_secs_f64();
@@ -557,6 +695,7 @@ pub fn new_card(
         weights: String::new(),
         weights_bytes: 0,
         weights_fnv1a: String::new(),
+        resume: None,
     }
 }
 

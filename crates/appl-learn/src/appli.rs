@@ -367,9 +367,9 @@ impl AppliPolicy {
     }
 }
 
-/// The context names in class order (for cards and reports).
-pub fn class_names() -> Vec<String> {
-    Context::ALL.iter().map(|c| c.set_name().to_string()).collect()
+/// The names of `classes` in class order (for cards and reports).
+pub fn class_names(classes: &[Context]) -> Vec<String> {
+    classes.iter().map(|c| c.set_name().to_string()).collect()
 }
 
 #[cfg(test)]

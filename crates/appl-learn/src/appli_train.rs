@@ -91,7 +91,7 @@ impl AppliHyper {
 
     pub fn classifier(&self, seed: u64) -> candle_core::Result<Classifier> {
         let mut rng: Xoshiro256PlusPlus = stream(seed, &[label("init")]);
-        Classifier::new(self.classifier.clone(), Context::ALL.len(), self.lr, &mut rng)
+        Classifier::new(self.classifier.clone(), self.context_rule.contexts, self.lr, &mut rng)
     }
 
     fn held_out(&self, world: u32) -> bool {
@@ -116,8 +116,8 @@ pub struct Collection {
     /// Rule evaluations (labelled or not).
     pub looks: u64,
     pub labelled: u64,
-    /// Labelled scans per class, in class order.
-    pub per_class: [u64; 4],
+    /// Labelled scans per class, in class order (one entry per context of the rule).
+    pub per_class: Vec<u64>,
 }
 
 /// Drives the Default set (`default_set`) through `worlds` until `budget` labelled scans are in.
@@ -139,7 +139,7 @@ pub fn collect_contexts(
     }
     let threads = threads.max(1);
     let mut out = Vec::with_capacity(budget.min(1 << 20));
-    let mut stats = Collection::default();
+    let mut stats = Collection { per_class: vec![0; hyper.context_rule.contexts], ..Collection::default() };
     let mut next_episode = 0u64;
     while out.len() < budget {
         let batch: Vec<u64> = (next_episode..next_episode + threads as u64).collect();
@@ -227,8 +227,8 @@ pub struct AppliEpoch {
     /// NaN when nothing is held out.
     pub holdout_accuracy: f32,
     pub holdout_confidence: f32,
-    /// Held-out accuracy per class (NaN for a class with no held-out scans).
-    pub holdout_per_class: [f32; 4],
+    /// Held-out accuracy per class, in class order (NaN for a class with no held-out scans).
+    pub holdout_per_class: Vec<f32>,
     /// Share of held-out scans whose confidence clears the threshold, and the accuracy on those.
     pub holdout_confident_share: f32,
     pub holdout_confident_accuracy: f32,
@@ -250,11 +250,11 @@ fn evaluate(
     c: &Classifier,
     set: &[&ContextSample],
     threshold: f32,
-) -> candle_core::Result<(f32, f32, [f32; 4], f32, f32)> {
+) -> candle_core::Result<(f32, f32, Vec<f32>, f32, f32)> {
     if set.is_empty() {
-        return Ok((f32::NAN, f32::NAN, [f32::NAN; 4], f32::NAN, f32::NAN));
+        return Ok((f32::NAN, f32::NAN, vec![f32::NAN; c.classes], f32::NAN, f32::NAN));
     }
-    let (mut right, mut conf, mut per, mut n_per) = (0usize, 0f32, [0usize; 4], [0usize; 4]);
+    let (mut right, mut conf, mut per, mut n_per) = (0usize, 0f32, vec![0usize; c.classes], vec![0usize; c.classes]);
     let (mut confident, mut confident_right) = (0usize, 0usize);
     for chunk in set.chunks(512) {
         let ev = c.evidence(&features(chunk, c.config.range_clip_m))?;
@@ -272,7 +272,7 @@ fn evaluate(
         }
     }
     let n = set.len() as f32;
-    let per_class = std::array::from_fn(|k| if n_per[k] > 0 { per[k] as f32 / n_per[k] as f32 } else { f32::NAN });
+    let per_class = per.iter().zip(&n_per).map(|(&p, &n)| if n > 0 { p as f32 / n as f32 } else { f32::NAN }).collect();
     let conf_acc = if confident > 0 { confident_right as f32 / confident as f32 } else { f32::NAN };
     Ok((right as f32 / n, conf / n, per_class, confident as f32 / n, conf_acc))
 }
@@ -288,7 +288,7 @@ pub fn fit_classifier(
     hyper.validate().map_err(TrainError::Config)?;
     let (train, holdout): (Vec<&ContextSample>, Vec<&ContextSample>) =
         samples.iter().partition(|s| !hyper.held_out(s.world));
-    for c in Context::ALL {
+    for &c in hyper.context_rule.classes() {
         if !train.iter().any(|s| s.context == c) {
             return Err(TrainError::Config(format!(
                 "context class `{}` has no training scans ({} scans in all): collect more, or loosen context_rule",

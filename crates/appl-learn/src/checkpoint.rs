@@ -204,15 +204,15 @@ impl Model {
     }
 }
 
-/// The library indices APPLI's classes select (θ2…θ5 of the library), and a check that the
-/// library has them.
-pub fn appli_class_sets(library: &[ParamSet]) -> Result<Vec<usize>, String> {
-    let sets: Vec<usize> = Context::ALL.iter().map(|c| c.index() + 1).collect();
+/// The library indices APPLI's classes select (θ2…θ7 of the library, or θ2…θ5 for a four-context
+/// rule), and a check that the library has them.
+pub fn appli_class_sets(library: &[ParamSet], classes: &[Context]) -> Result<Vec<usize>, String> {
+    let sets: Vec<usize> = classes.iter().map(|c| c.index() + 1).collect();
     if library.len() < sets.len() + 1 {
         return Err(format!(
             "APPLI needs a library of at least {} sets (the default, then {}), this one has {}",
             sets.len() + 1,
-            Context::ALL.map(|c| c.set_name()).join(", "),
+            classes.iter().map(|c| c.set_name()).collect::<Vec<_>>().join(", "),
             library.len()
         ));
     }
@@ -486,7 +486,7 @@ pub fn policy_of(card: &ModelCard, model: &Model) -> Result<Policy, String> {
     Ok(match (model, &card.hyper) {
         (Model::Apple(l), _) => l.policy().map_err(|e| e.to_string())?,
         (Model::Appli(c), MethodHyper::Appli(h)) => {
-            let sets = appli_class_sets(&card.library)?;
+            let sets = appli_class_sets(&card.library, h.context_rule.classes())?;
             Policy::Appli(AppliPolicy::new(c.frozen().map_err(|e| e.to_string())?, h.confidence_threshold, sets, 0))
         }
         (Model::Applr(t), MethodHyper::Applr(h)) => {

@@ -1,9 +1,10 @@
 //! APPLI's contexts, produced in simulation.
 //!
 //! In APPLI a context is a place where a person corrected the robot and tied it to one library set
-//! (curve → θ2, narrow_corridor → θ3, open_space → θ4, narrow_entrance → θ5). Here a documented
-//! geometric rule plays the person: it reads the true world (as someone watching would see it)
-//! around the robot and along the next metre of the plan the robot is following:
+//! (curve → θ2, narrow_corridor → θ3, open_space → θ4, narrow_entrance → θ5, normal_1 → θ6,
+//! normal_2 → θ7). Here a documented geometric rule plays the person: it reads the true world (as
+//! someone watching would see it) around the robot and along the next metre of the plan the robot
+//! is following:
 //!
 //! - `c0`: clearance at the robot, the distance from `base_link` to the nearest cylinder surface (m);
 //! - `c1`: the least clearance along the next [`ContextRule::lookahead_m`] of the global plan (m);
@@ -20,9 +21,15 @@
 //! 3. **narrow_corridor**: `c0 < corridor_c0`, `c1 < corridor_c1`, `width < corridor_width`
 //!    and `turn < corridor_turn` (tight on both sides and straight);
 //! 4. **curve**: `turn ≥ curve_turn` (the path bends hard);
+//! 5. **normal_2**: `turn ≥ normal_turn` (the path bends gently);
+//! 6. **normal_1**: `c1 < normal_c1` (straight on, past clutter within half a metre);
 //!
-//! and otherwise no context holds (a person would not have corrected the robot there).
-//! All four contexts are left–right symmetric, so the mirror of a context is itself.
+//! and otherwise no context holds (a person would not have corrected the robot there). The APPLI
+//! code names θ6 and θ7 only "normal_1" and "normal_2"; which ordinary place each stands for is our
+//! choice, read from the sets: θ7 follows the path (goal bias 0.22) with fine angular sampling, θ6
+//! keeps away from obstacles (occdist 0.95) at a walking pace. Models written before the two normal
+//! contexts existed have no `contexts` field and read as the first four only ([`ContextRule::contexts`]).
+//! All six contexts are left–right symmetric, so the mirror of a context is itself.
 
 use appl_world::World;
 use serde::{Deserialize, Serialize};
@@ -35,12 +42,22 @@ pub enum Context {
     NarrowCorridor,
     OpenSpace,
     NarrowEntrance,
+    #[serde(rename = "normal_1")]
+    Normal1,
+    #[serde(rename = "normal_2")]
+    Normal2,
 }
 
 impl Context {
-    /// Class order of the classifier.
-    pub const ALL: [Context; 4] =
-        [Context::Curve, Context::NarrowCorridor, Context::OpenSpace, Context::NarrowEntrance];
+    /// Class order of the classifier: class `k` selects library set `k + 1` (θ2…θ7).
+    pub const ALL: [Context; 6] = [
+        Context::Curve,
+        Context::NarrowCorridor,
+        Context::OpenSpace,
+        Context::NarrowEntrance,
+        Context::Normal1,
+        Context::Normal2,
+    ];
 
     /// The library set's name (θ2…θ5 of the paper's Table 1).
     pub fn set_name(self) -> &'static str {
@@ -49,6 +66,8 @@ impl Context {
             Context::NarrowCorridor => "narrow_corridor",
             Context::OpenSpace => "open_space",
             Context::NarrowEntrance => "narrow_entrance",
+            Context::Normal1 => "normal_1",
+            Context::Normal2 => "normal_2",
         }
     }
 
@@ -72,11 +91,31 @@ pub struct ContextRule {
     pub corridor_width: f64,
     pub corridor_turn: f64,
     pub curve_turn: f64,
+    /// How many contexts the rule names: 6 (all of θ2…θ7), or 4 (θ2…θ5, as models written before
+    /// the normal contexts existed, which have no such field).
+    #[serde(default = "four_contexts")]
+    pub contexts: usize,
+    #[serde(default = "default_normal_turn")]
+    pub normal_turn: f64,
+    #[serde(default = "default_normal_c1")]
+    pub normal_c1: f64,
+}
+
+fn four_contexts() -> usize {
+    4
+}
+fn default_normal_turn() -> f64 {
+    0.2
+}
+fn default_normal_c1() -> f64 {
+    0.45
 }
 
 impl Default for ContextRule {
     /// Set from the distributions of the four quantities along Default DWA's drives through
-    /// BARN worlds 0–39 and 200–239 (`examples/contexts.rs` prints the resulting class counts).
+    /// BARN worlds 0–39 and 200–239 (`examples/contexts.rs` prints the resulting class counts);
+    /// the two normal thresholds from where no other context held along every fifth training
+    /// world (`examples/context_geometry.rs` prints each look's quantities).
     fn default() -> Self {
         ContextRule {
             lookahead_m: 1.0,
@@ -89,6 +128,9 @@ impl Default for ContextRule {
             corridor_width: 1.5,
             corridor_turn: 0.5,
             curve_turn: 0.8,
+            contexts: Context::ALL.len(),
+            normal_turn: default_normal_turn(),
+            normal_c1: default_normal_c1(),
         }
     }
 }
@@ -106,13 +148,29 @@ impl ContextRule {
             ("corridor_width", self.corridor_width),
             ("corridor_turn", self.corridor_turn),
             ("curve_turn", self.curve_turn),
+            ("normal_turn", self.normal_turn),
+            ("normal_c1", self.normal_c1),
         ];
         for (name, v) in fields {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("context_rule.{name} is {v}, expected a finite number > 0"));
             }
         }
+        if self.contexts != 4 && self.contexts != Context::ALL.len() {
+            return Err(format!("context_rule.contexts is {}, expected 4 (θ2…θ5) or 6 (θ2…θ7)", self.contexts));
+        }
+        if self.normal_turn >= self.curve_turn {
+            return Err(format!(
+                "context_rule.normal_turn is {}, expected less than curve_turn ({})",
+                self.normal_turn, self.curve_turn
+            ));
+        }
         Ok(())
+    }
+
+    /// The contexts the rule names, in class order.
+    pub fn classes(&self) -> &'static [Context] {
+        &Context::ALL[..self.contexts.min(Context::ALL.len())]
     }
 
     /// The context at the robot's `pose` ([x, y, yaw], world frame) with `plan` ([x, y] points,
@@ -131,6 +189,12 @@ impl ContextRule {
             Some(Context::NarrowCorridor)
         } else if g.turn >= self.curve_turn {
             Some(Context::Curve)
+        } else if self.contexts < 6 {
+            None
+        } else if g.turn >= self.normal_turn {
+            Some(Context::Normal2)
+        } else if g.c1 < self.normal_c1 {
+            Some(Context::Normal1)
         } else {
             None
         }
@@ -253,6 +317,60 @@ mod tests {
             .collect();
         let g = Geometry::measure(&empty, [-2.25, 11.0, 1.57], &bend, 1.0).unwrap();
         assert!((g.turn - std::f64::consts::FRAC_PI_2).abs() < 0.05, "{g:?}");
+    }
+
+    #[test]
+    fn gentle_bends_and_straight_clutter_are_the_normal_contexts() {
+        let empty = empty_world();
+        let rule = ContextRule::default();
+        // A 0.35 rad bend half a metre ahead; in open ground open space comes first.
+        let th = 0.35f64;
+        let bend: Vec<[f64; 2]> = (0..10)
+            .map(|i| [-2.25, 11.0 + 0.05 * i as f64])
+            .chain((1..=12).map(|i| [-2.25 - 0.05 * i as f64 * th.sin(), 11.45 + 0.05 * i as f64 * th.cos()]))
+            .collect();
+        let pose = [-2.25, 11.0, 1.57];
+        assert_eq!(rule.label(&empty, pose, &bend), Some(Context::OpenSpace));
+        // The same bend with a post 0.7 m beside the robot (no longer open, nothing tight ahead).
+        let post = appl_world::geometry::Circle { x: -1.3, y: 11.0, r: 0.25 };
+        let cluttered = World { obstacles: vec![post], ..empty.clone() };
+        let g = Geometry::measure(&cluttered, pose, &bend, 1.0).unwrap();
+        assert!(g.turn >= rule.normal_turn && g.turn < rule.curve_turn, "{g:?}");
+        assert!(g.c0 < rule.open_c0 && g.c1 >= rule.entrance_c1, "{g:?}");
+        assert_eq!(rule.label(&cluttered, pose, &bend), Some(Context::Normal2));
+        // Straight on, past a post 0.4 m from the path ahead: normal_1; at 0.6 m, no context.
+        let straight: Vec<[f64; 2]> = (0..40).map(|i| [-2.25, 11.0 + 0.05 * i as f64]).collect();
+        let near =
+            World { obstacles: vec![appl_world::geometry::Circle { x: -1.6, y: 11.5, r: 0.25 }], ..empty.clone() };
+        let g = Geometry::measure(&near, pose, &straight, 1.0).unwrap();
+        assert!((g.c1 - 0.4).abs() < 1e-9 && g.turn < 1e-9, "{g:?}");
+        assert_eq!(rule.label(&near, pose, &straight), Some(Context::Normal1));
+        let far =
+            World { obstacles: vec![appl_world::geometry::Circle { x: -1.4, y: 11.5, r: 0.25 }], ..empty.clone() };
+        assert_eq!(rule.label(&far, pose, &straight), None);
+        // The four-context rule of older models never names them.
+        let four = ContextRule { contexts: 4, ..rule };
+        assert_eq!(four.label(&near, pose, &straight), None);
+        assert_eq!(four.label(&cluttered, pose, &bend), None);
+        assert_eq!(four.classes(), &Context::ALL[..4]);
+        assert_eq!(rule.classes(), &Context::ALL[..]);
+    }
+
+    #[test]
+    fn a_rule_saved_before_the_normal_contexts_reads_as_four() {
+        let mut old = serde_json::to_value(ContextRule::default()).unwrap();
+        for k in ["contexts", "normal_turn", "normal_c1"] {
+            old.as_object_mut().unwrap().remove(k);
+        }
+        let rule: ContextRule = serde_json::from_value(old).unwrap();
+        assert_eq!(rule.contexts, 4);
+        assert_eq!(ContextRule::default().contexts, 6);
+        assert!(ContextRule { contexts: 5, ..rule }.validate().unwrap_err().contains("context_rule.contexts"));
+        let e = ContextRule { normal_turn: 0.9, ..ContextRule::default() }.validate().unwrap_err();
+        assert!(e.contains("normal_turn"), "{e}");
+        assert_eq!(serde_json::to_value(Context::Normal1).unwrap(), "normal_1");
+        assert_eq!(Context::Normal2.set_name(), "normal_2");
+        assert_eq!(Context::Normal2.index() + 1, 6, "normal_2 selects θ7");
     }
 
     #[test]

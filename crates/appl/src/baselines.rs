@@ -32,12 +32,19 @@ fn finished(card_file: &Path, method: Method, budget: u64) -> Result<Option<chec
     Ok((loaded.card.progress.feedback >= budget).then_some(loaded))
 }
 
-const APPLI_HEADER: &str = "epoch,loss,train_accuracy,holdout_accuracy,holdout_confidence,holdout_confident_share,holdout_confident_accuracy,curve,narrow_corridor,open_space,narrow_entrance";
+/// curve.csv's header: the epoch's measurements, then the held-out accuracy of each context.
+fn appli_header(classes: &[String]) -> String {
+    let mut h = "epoch,loss,train_accuracy,holdout_accuracy,holdout_confidence,holdout_confident_share,holdout_confident_accuracy".to_string();
+    for c in classes {
+        h.push(',');
+        h.push_str(c);
+    }
+    h
+}
 
 fn appli_row(e: &AppliEpoch) -> String {
-    let p = e.holdout_per_class;
-    format!(
-        "{},{:.5},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}",
+    let mut row = format!(
+        "{},{:.5},{:.4},{:.4},{:.4},{:.4},{:.4}",
         e.epoch,
         e.loss,
         e.train_accuracy,
@@ -45,11 +52,11 @@ fn appli_row(e: &AppliEpoch) -> String {
         e.holdout_confidence,
         e.holdout_confident_share,
         e.holdout_confident_accuracy,
-        p[0],
-        p[1],
-        p[2],
-        p[3]
-    )
+    );
+    for p in &e.holdout_per_class {
+        row.push_str(&format!(",{p:.4}"));
+    }
+    row
 }
 
 /// APPLI: drive Default through the training worlds, label contexts, fit the classifier.
@@ -82,8 +89,9 @@ pub fn train_appli(args: &TrainArgs) -> Result<()> {
         bail!("{} already holds a model: pass --resume to keep it, or choose another --out", out.display());
     }
     let library = args.learner.library()?;
-    appli_class_sets(&library).map_err(anyhow::Error::msg).context("--library")?;
     let hyper = args.learner.hyper(AppliHyper::default(), AppliHyper::validate)?;
+    appli_class_sets(&library, hyper.context_rule.classes()).map_err(anyhow::Error::msg).context("--library")?;
+    let classes = appl_learn::appli::class_names(hyper.context_rule.classes());
     let worlds = args.world.parse::<WorldSpec>()?.load()?;
     let nav = args.stack.nav()?;
     let sim = args.stack.sim();
@@ -134,7 +142,7 @@ pub fn train_appli(args: &TrainArgs) -> Result<()> {
         "collection": collection,
         "collect_s": collect_s,
         "fit_s": card.wall_s - collect_s,
-        "classes": appl_learn::appli::class_names(),
+        "classes": classes,
         "final_epoch": last,
     });
     write_atomic(&out.join("contexts.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
@@ -157,15 +165,11 @@ pub fn train_appli(args: &TrainArgs) -> Result<()> {
             },
             Panel {
                 y_label: "held-out accuracy per context".into(),
-                series: appl_learn::appli::class_names()
-                    .into_iter()
-                    .enumerate()
-                    .map(|(k, n)| (n, column(&rows, 0, 7 + k)))
-                    .collect(),
+                series: classes.iter().enumerate().map(|(k, n)| (n.clone(), column(&rows, 0, 7 + k))).collect(),
             },
         ],
     };
-    crate::curve::write(&out, APPLI_HEADER, &rows, &chart)?;
+    crate::curve::write(&out, &appli_header(&classes), &rows, &chart)?;
     println!(
         "appli: {} context scans from {} episodes (per class {:?}) in {:.1} s; {} epochs: train accuracy {:.1}%, held-out {:.1}% on {} scans ({:.1}% confident ≥ {}, {:.1}% right when confident); model in {}",
         samples.len(),

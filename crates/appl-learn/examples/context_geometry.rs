@@ -3,7 +3,7 @@
 //! distributions:
 //! `cargo run --release -p appl-learn --example context_geometry -- [WORLDS] > g.csv`
 //! (default: every fifth training world).
-use appl_learn::appli_train::AppliHyper;
+use appl_learn::appli_train::{AppliHyper, plan_ahead};
 use appl_learn::context::Geometry;
 use appl_nav::move_base::NavConfig;
 use appl_nav::navigator::{Drive, Navigator};
@@ -26,16 +26,9 @@ fn main() {
         let mut drive = Drive::start(world, &mut sim, &mut nav, 0, "default", false);
         loop {
             let pose = sim.pose();
-            let plan: Vec<[f64; 2]> = nav.move_base.latest_plan().iter().map(|p| nav.to_world([p[0], p[1]])).collect();
-            let nearest = (0..plan.len())
-                .min_by(|&a, &b| {
-                    let d = |i: usize| (plan[i][0] - pose.x).hypot(plan[i][1] - pose.y);
-                    d(a).total_cmp(&d(b))
-                })
-                .unwrap_or(0);
-            let ahead = &plan[nearest.min(plan.len())..];
-            if let Some(g) = Geometry::measure(world, [pose.x, pose.y, pose.yaw], ahead, rule.lookahead_m) {
-                let context = rule.label(world, [pose.x, pose.y, pose.yaw], ahead);
+            let ahead = plan_ahead(&nav, &sim);
+            if let Some(g) = Geometry::measure(world, [pose.x, pose.y, pose.yaw], &ahead, rule.lookahead_m) {
+                let context = rule.label(world, [pose.x, pose.y, pose.yaw], &ahead);
                 let name = context.map_or("none", |c| c.set_name());
                 println!(
                     "{},{:.2},{:.3},{:.3},{:.3},{:.3},{name}",

@@ -195,18 +195,8 @@ fn drive_and_label(
     let (mut samples, mut looks) = (Vec::new(), 0u64);
     loop {
         let pose = sim.pose();
-        let plan: Vec<[f64; 2]> = nav.move_base.latest_plan().iter().map(|p| nav.to_world([p[0], p[1]])).collect();
-        // The plan starts where the robot was when it was made: follow it from the nearest pose.
-        let nearest = (0..plan.len())
-            .min_by(|&a, &b| {
-                let d = |i: usize| (plan[i][0] - pose.x).hypot(plan[i][1] - pose.y);
-                d(a).total_cmp(&d(b))
-            })
-            .unwrap_or(0);
         looks += 1;
-        if let Some(context) =
-            hyper.context_rule.label(world, [pose.x, pose.y, pose.yaw], &plan[nearest.min(plan.len())..])
-        {
+        if let Some(context) = hyper.context_rule.label(world, [pose.x, pose.y, pose.yaw], &plan_ahead(&nav, &sim)) {
             let filled = fill_and_clip(drive.observation(&nav).ranges, clip);
             let ranges_mm = filled.iter().map(|&r| (r * 1000.0).round() as u16).collect();
             samples.push(ContextSample { world: w as u32, ranges_mm, context });
@@ -216,6 +206,20 @@ fn drive_and_label(
         }
     }
     Ok((samples, looks))
+}
+
+/// The global plan the robot follows (world frame), from its point nearest the robot on: a plan
+/// starts where the robot was when it was made.
+pub fn plan_ahead(nav: &Navigator, sim: &Sim) -> Vec<[f64; 2]> {
+    let pose = sim.pose();
+    let plan: Vec<[f64; 2]> = nav.move_base.latest_plan().iter().map(|p| nav.to_world([p[0], p[1]])).collect();
+    let nearest = (0..plan.len())
+        .min_by(|&a, &b| {
+            let d = |i: usize| (plan[i][0] - pose.x).hypot(plan[i][1] - pose.y);
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap_or(0);
+    plan[nearest.min(plan.len())..].to_vec()
 }
 
 /// One epoch's measurements.

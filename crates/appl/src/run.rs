@@ -94,6 +94,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 jobs.iter().enumerate().par_bridge().for_each_with(tx, |tx, (i, &(w, r))| {
                     let world = &worlds[w];
                     let result = run_one(world, sim_cfg, nav_cfg, chooser, run_seed(args.seed, world, r), want_trace)
+                        .map_err(anyhow::Error::from)
                         .map(|(mut line, t)| {
                             line.run = r;
                             (line, t)

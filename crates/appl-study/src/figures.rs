@@ -566,15 +566,14 @@ fn baselines_test(root: &Path, t: &TestWorldRuns) -> Result<Block, FiguresError>
         .text(" APPLI's classifier reached ")
         .from(&[&contexts.path])
         .fig("appli.accuracy", format!("{:.1}", 100.0 * contexts.f64("final_epoch.holdout_accuracy")?))
-        .text(" % accuracy on the scans of the 50 held-out\ntraining worlds (per context: curve ")
-        .fig("appli.accuracy.curve", class_accuracy("curve")?)
-        .text(" %, narrow_corridor ")
-        .fig("appli.accuracy.narrow_corridor", class_accuracy("narrow_corridor")?)
-        .text(" %, open_space ")
-        .fig("appli.accuracy.open_space", class_accuracy("open_space")?)
-        .text(" %,\nnarrow_entrance ")
-        .fig("appli.accuracy.narrow_entrance", class_accuracy("narrow_entrance")?)
-        .text(" %); ")
+        .text(" % accuracy on the scans of the 50 held-out\ntraining worlds (per context:");
+    // Every context the model has, in class order, three to a line.
+    for (i, name) in classes.iter().enumerate() {
+        let gap = if i > 0 && i % 3 == 0 { "\n" } else { " " };
+        let sep = if i > 0 { "," } else { "" };
+        b.text(&format!("{sep}{gap}{name} ")).fig(&format!("appli.accuracy.{name}"), class_accuracy(name)?).text(" %");
+    }
+    b.text("); ")
         .fig("appli.confident-share", percent0(contexts.f64("final_epoch.holdout_confident_share")?))
         .text(" % of those scans clear the ")
         .from(&[&t.appli.1.path])

@@ -888,3 +888,29 @@ fn train_with_quantile_bins_saves_the_fitted_edges_and_bad_bins_name_the_field()
     assert!(!dir.join("x").exists(), "nothing written for bad input");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_published_four_context_appli_model_still_deploys_as_published() {
+    // docs/results/baselines/appli predates the normal contexts: its card has no
+    // context_rule.contexts, so it reads as the four-context rule (θ2…θ5) and must drive exactly as
+    // its published line of docs/results/baselines/appli-barn-test-10runs.jsonl (barn:0, run 0).
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/results/baselines/appli");
+    let out = appl(&[
+        "run",
+        "--world",
+        "barn:0",
+        "--runs",
+        "1",
+        "--seed",
+        "0",
+        "--policy",
+        model,
+        "--physics",
+        "ideal",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let line: serde_json::Value = serde_json::from_str(stdout(&out).lines().next().unwrap()).unwrap();
+    assert_eq!(line["method"], "appli");
+    assert_eq!((line["time_s"].as_f64(), line["plans"].as_u64()), (Some(22.625), Some(457)));
+}

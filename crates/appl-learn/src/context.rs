@@ -21,14 +21,21 @@
 //! 3. **narrow_corridor**: `c0 < corridor_c0`, `c1 < corridor_c1`, `width < corridor_width`
 //!    and `turn < corridor_turn` (tight on both sides and straight);
 //! 4. **curve**: `turn ≥ curve_turn` (the path bends hard);
-//! 5. **normal_2**: `turn ≥ normal_turn` (the path bends gently);
-//! 6. **normal_1**: `c1 < normal_c1` (straight on, past clutter within half a metre);
+//! 5. **normal_1**: `normal_c0_min ≤ c0 < normal_c0_max`, `normal_c1_min ≤ c1 < normal_c1_max`
+//!    and `turn < normal_turn` (moderate clearance here and ahead, going straight);
+//! 6. **normal_2**: `c0 ≥ normal2_c0`, `normal_c1_min ≤ c1 < normal_c1_max` and
+//!    `turn < normal_turn` (room here, an obstacle near the path ahead);
 //!
-//! and otherwise no context holds (a person would not have corrected the robot there). The APPLI
-//! code names θ6 and θ7 only "normal_1" and "normal_2"; which ordinary place each stands for is our
-//! choice, read from the sets: θ7 follows the path (goal bias 0.22) with fine angular sampling, θ6
-//! keeps away from obstacles (occdist 0.95) at a walking pace. Models written before the two normal
-//! contexts existed have no `contexts` field and read as the first four only ([`ContextRule::contexts`]).
+//! and otherwise no context holds (a person would not have corrected the robot there). The two
+//! normal contexts are boxes with a gap to every other context (no point of one is a hair from a
+//! point of another), because the classifier sees only the scan: a first version that gave every
+//! leftover place a normal context made the neighbours indistinguishable (held-out accuracy 51 %,
+//! 0.6 % of scans confident). The APPLI code names θ6 and θ7 only "normal_1" and "normal_2"; which
+//! ordinary place each stands for is our choice, read from the sets: θ6 keeps away from obstacles
+//! (occdist 0.95) at a walking pace, θ7 follows the path (goal bias 0.22) with fine angular
+//! sampling. The six-context rule is chosen with `contexts = 6`; four stays the default, and
+//! models written before the normal contexts existed (no `contexts` field) read as four
+//! ([`ContextRule::contexts`]).
 //! All six contexts are left–right symmetric, so the mirror of a context is itself.
 
 use appl_world::World;
@@ -91,24 +98,51 @@ pub struct ContextRule {
     pub corridor_width: f64,
     pub corridor_turn: f64,
     pub curve_turn: f64,
-    /// How many contexts the rule names: 6 (all of θ2…θ7), or 4 (θ2…θ5, as models written before
-    /// the normal contexts existed, which have no such field).
+    /// How many contexts the rule names: 4 (θ2…θ5, the default, and what models written before
+    /// the normal contexts existed read as) or 6 (all of θ2…θ7). Six is not the default yet: with
+    /// them the classifier reaches 77 % held-out accuracy (88 % with four) and only 1.7 % of scans
+    /// clear the 0.8 confidence gate (31 % with four), so deployed APPLI would keep θ1 nearly
+    /// always (README, "Where the paper is silent").
     #[serde(default = "four_contexts")]
     pub contexts: usize,
-    #[serde(default = "default_normal_turn")]
+    #[serde(default = "normal_defaults::c0_min")]
+    pub normal_c0_min: f64,
+    #[serde(default = "normal_defaults::c0_max")]
+    pub normal_c0_max: f64,
+    #[serde(default = "normal_defaults::c1_min")]
+    pub normal_c1_min: f64,
+    #[serde(default = "normal_defaults::c1_max")]
+    pub normal_c1_max: f64,
+    #[serde(default = "normal_defaults::normal2_c0")]
+    pub normal2_c0: f64,
+    #[serde(default = "normal_defaults::turn")]
     pub normal_turn: f64,
-    #[serde(default = "default_normal_c1")]
-    pub normal_c1: f64,
 }
 
 fn four_contexts() -> usize {
     4
 }
-fn default_normal_turn() -> f64 {
-    0.2
-}
-fn default_normal_c1() -> f64 {
-    0.45
+
+/// The normal contexts' thresholds, also what a saved rule without them reads as.
+mod normal_defaults {
+    pub fn c0_min() -> f64 {
+        0.6
+    }
+    pub fn c0_max() -> f64 {
+        0.85
+    }
+    pub fn c1_min() -> f64 {
+        0.45
+    }
+    pub fn c1_max() -> f64 {
+        0.6
+    }
+    pub fn normal2_c0() -> f64 {
+        0.95
+    }
+    pub fn turn() -> f64 {
+        0.5
+    }
 }
 
 impl Default for ContextRule {
@@ -128,9 +162,13 @@ impl Default for ContextRule {
             corridor_width: 1.5,
             corridor_turn: 0.5,
             curve_turn: 0.8,
-            contexts: Context::ALL.len(),
-            normal_turn: default_normal_turn(),
-            normal_c1: default_normal_c1(),
+            contexts: 4,
+            normal_c0_min: normal_defaults::c0_min(),
+            normal_c0_max: normal_defaults::c0_max(),
+            normal_c1_min: normal_defaults::c1_min(),
+            normal_c1_max: normal_defaults::c1_max(),
+            normal2_c0: normal_defaults::normal2_c0(),
+            normal_turn: normal_defaults::turn(),
         }
     }
 }
@@ -148,8 +186,12 @@ impl ContextRule {
             ("corridor_width", self.corridor_width),
             ("corridor_turn", self.corridor_turn),
             ("curve_turn", self.curve_turn),
+            ("normal_c0_min", self.normal_c0_min),
+            ("normal_c0_max", self.normal_c0_max),
+            ("normal_c1_min", self.normal_c1_min),
+            ("normal_c1_max", self.normal_c1_max),
+            ("normal2_c0", self.normal2_c0),
             ("normal_turn", self.normal_turn),
-            ("normal_c1", self.normal_c1),
         ];
         for (name, v) in fields {
             if !(v.is_finite() && v > 0.0) {
@@ -159,11 +201,13 @@ impl ContextRule {
         if self.contexts != 4 && self.contexts != Context::ALL.len() {
             return Err(format!("context_rule.contexts is {}, expected 4 (θ2…θ5) or 6 (θ2…θ7)", self.contexts));
         }
-        if self.normal_turn >= self.curve_turn {
-            return Err(format!(
-                "context_rule.normal_turn is {}, expected less than curve_turn ({})",
-                self.normal_turn, self.curve_turn
-            ));
+        for (lo, hi, (lo_name, hi_name)) in [
+            (self.normal_c0_min, self.normal_c0_max, ("normal_c0_min", "normal_c0_max")),
+            (self.normal_c1_min, self.normal_c1_max, ("normal_c1_min", "normal_c1_max")),
+        ] {
+            if lo >= hi {
+                return Err(format!("context_rule.{lo_name} is {lo}, expected less than {hi_name} ({hi})"));
+            }
         }
         Ok(())
     }
@@ -189,12 +233,15 @@ impl ContextRule {
             Some(Context::NarrowCorridor)
         } else if g.turn >= self.curve_turn {
             Some(Context::Curve)
-        } else if self.contexts < 6 {
+        } else if self.contexts < 6
+            || g.turn >= self.normal_turn
+            || !(self.normal_c1_min..self.normal_c1_max).contains(&g.c1)
+        {
             None
-        } else if g.turn >= self.normal_turn {
-            Some(Context::Normal2)
-        } else if g.c1 < self.normal_c1 {
+        } else if (self.normal_c0_min..self.normal_c0_max).contains(&g.c0) {
             Some(Context::Normal1)
+        } else if g.c0 >= self.normal2_c0 {
+            Some(Context::Normal2)
         } else {
             None
         }
@@ -320,38 +367,35 @@ mod tests {
     }
 
     #[test]
-    fn gentle_bends_and_straight_clutter_are_the_normal_contexts() {
+    fn moderate_clearance_and_room_with_an_obstacle_ahead_are_the_normal_contexts() {
         let empty = empty_world();
-        let rule = ContextRule::default();
-        // A 0.35 rad bend half a metre ahead; in open ground open space comes first.
-        let th = 0.35f64;
-        let bend: Vec<[f64; 2]> = (0..10)
-            .map(|i| [-2.25, 11.0 + 0.05 * i as f64])
-            .chain((1..=12).map(|i| [-2.25 - 0.05 * i as f64 * th.sin(), 11.45 + 0.05 * i as f64 * th.cos()]))
-            .collect();
-        let pose = [-2.25, 11.0, 1.57];
-        assert_eq!(rule.label(&empty, pose, &bend), Some(Context::OpenSpace));
-        // The same bend with a post 0.7 m beside the robot (no longer open, nothing tight ahead).
-        let post = appl_world::geometry::Circle { x: -1.3, y: 11.0, r: 0.25 };
-        let cluttered = World { obstacles: vec![post], ..empty.clone() };
-        let g = Geometry::measure(&cluttered, pose, &bend, 1.0).unwrap();
-        assert!(g.turn >= rule.normal_turn && g.turn < rule.curve_turn, "{g:?}");
-        assert!(g.c0 < rule.open_c0 && g.c1 >= rule.entrance_c1, "{g:?}");
-        assert_eq!(rule.label(&cluttered, pose, &bend), Some(Context::Normal2));
-        // Straight on, past a post 0.4 m from the path ahead: normal_1; at 0.6 m, no context.
+        let rule = ContextRule { contexts: 6, ..ContextRule::default() };
+        let post =
+            |x: f64, y: f64| World { obstacles: vec![appl_world::geometry::Circle { x, y, r: 0.25 }], ..empty.clone() };
+        // Straight on from (−2.25, 11) upward, far above BARN's field.
         let straight: Vec<[f64; 2]> = (0..40).map(|i| [-2.25, 11.0 + 0.05 * i as f64]).collect();
-        let near =
-            World { obstacles: vec![appl_world::geometry::Circle { x: -1.6, y: 11.5, r: 0.25 }], ..empty.clone() };
-        let g = Geometry::measure(&near, pose, &straight, 1.0).unwrap();
-        assert!((g.c1 - 0.4).abs() < 1e-9 && g.turn < 1e-9, "{g:?}");
-        assert_eq!(rule.label(&near, pose, &straight), Some(Context::Normal1));
-        let far =
-            World { obstacles: vec![appl_world::geometry::Circle { x: -1.4, y: 11.5, r: 0.25 }], ..empty.clone() };
-        assert_eq!(rule.label(&far, pose, &straight), None);
+        let pose = [-2.25, 11.0, 1.57];
+        let at = |w: &World| (rule.label(w, pose, &straight), Geometry::measure(w, pose, &straight, 1.0).unwrap());
+        // A post 0.65 m from the robot and 0.5 m from the path half a metre ahead: normal_1.
+        let (context, g) = at(&post(-1.5, 11.5));
+        assert!((0.6..0.85).contains(&g.c0) && (0.45..0.6).contains(&g.c1) && g.turn < 1e-9, "{g:?}");
+        assert_eq!(context, Some(Context::Normal1));
+        // A post 0.5 m from the path a metre ahead, nothing near the robot: normal_2.
+        let (context, g) = at(&post(-1.5, 12.0));
+        assert!(g.c0 >= 0.95 && (0.45..0.6).contains(&g.c1), "{g:?}");
+        assert_eq!(context, Some(Context::Normal2));
+        // In the gaps between the boxes no context holds: c1 of 0.4 (entrance needs < 0.35) …
+        let (context, g) = at(&post(-1.6, 12.0));
+        assert!((g.c1 - 0.4).abs() < 1e-9 && g.c0 > 0.9, "{g:?}");
+        assert_eq!(context, None);
+        // … and c0 of 0.88 with c1 0.5 (normal_1 ends at 0.85, normal_2 starts at 0.95).
+        let (context, g) = at(&post(-1.5, 11.85));
+        assert!((0.85..0.95).contains(&g.c0) && (0.45..0.6).contains(&g.c1), "{g:?}");
+        assert_eq!(context, None);
         // The four-context rule of older models never names them.
         let four = ContextRule { contexts: 4, ..rule };
-        assert_eq!(four.label(&near, pose, &straight), None);
-        assert_eq!(four.label(&cluttered, pose, &bend), None);
+        assert_eq!(four.label(&post(-1.5, 11.5), pose, &straight), None);
+        assert_eq!(four.label(&post(-1.5, 12.0), pose, &straight), None);
         assert_eq!(four.classes(), &Context::ALL[..4]);
         assert_eq!(rule.classes(), &Context::ALL[..]);
     }
@@ -359,15 +403,22 @@ mod tests {
     #[test]
     fn a_rule_saved_before_the_normal_contexts_reads_as_four() {
         let mut old = serde_json::to_value(ContextRule::default()).unwrap();
-        for k in ["contexts", "normal_turn", "normal_c1"] {
+        for k in [
+            "contexts",
+            "normal_c0_min",
+            "normal_c0_max",
+            "normal_c1_min",
+            "normal_c1_max",
+            "normal2_c0",
+            "normal_turn",
+        ] {
             old.as_object_mut().unwrap().remove(k);
         }
         let rule: ContextRule = serde_json::from_value(old).unwrap();
-        assert_eq!(rule.contexts, 4);
-        assert_eq!(ContextRule::default().contexts, 6);
+        assert_eq!(rule, ContextRule::default(), "the four-context rule, the default");
         assert!(ContextRule { contexts: 5, ..rule }.validate().unwrap_err().contains("context_rule.contexts"));
-        let e = ContextRule { normal_turn: 0.9, ..ContextRule::default() }.validate().unwrap_err();
-        assert!(e.contains("normal_turn"), "{e}");
+        let e = ContextRule { normal_c1_min: 0.7, ..ContextRule::default() }.validate().unwrap_err();
+        assert!(e.contains("context_rule.normal_c1_min") && e.contains("normal_c1_max"), "{e}");
         assert_eq!(serde_json::to_value(Context::Normal1).unwrap(), "normal_1");
         assert_eq!(Context::Normal2.set_name(), "normal_2");
         assert_eq!(Context::Normal2.index() + 1, 6, "normal_2 selects θ7");

@@ -21,7 +21,7 @@ use appl_learn::record::for_each_sample;
 use appl_nav::params::ParamSet;
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions};
-use std::io::Write;
+use std::io::{Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 /// The log's file name inside a session directory.
@@ -62,6 +62,8 @@ pub enum LogError {
 pub struct SessionLog {
     file: File,
     path: PathBuf,
+    /// Bytes of whole lines written: a failed append is cut back to it.
+    len: u64,
 }
 
 impl SessionLog {
@@ -71,7 +73,7 @@ impl SessionLog {
         let io = |error| LogError::Io { file: path.clone(), error };
         std::fs::create_dir_all(dir).map_err(io)?;
         let file = OpenOptions::new().write(true).create_new(true).open(&path).map_err(io)?;
-        let mut log = SessionLog { file, path };
+        let mut log = SessionLog { file, path, len: 0 };
         log.append(header)?;
         Ok(log)
     }
@@ -79,9 +81,10 @@ impl SessionLog {
     /// Opens an existing log for appending (after [`read`] has checked it).
     pub fn reopen(dir: &Path) -> Result<SessionLog, LogError> {
         let path = dir.join(LOG_FILE);
-        let file =
-            OpenOptions::new().append(true).open(&path).map_err(|error| LogError::Io { file: path.clone(), error })?;
-        Ok(SessionLog { file, path })
+        let io = |error| LogError::Io { file: path.clone(), error };
+        let file = OpenOptions::new().append(true).open(&path).map_err(io)?;
+        let len = file.metadata().map_err(io)?.len();
+        Ok(SessionLog { file, path, len })
     }
 
     pub fn path(&self) -> &Path {
@@ -89,10 +92,22 @@ impl SessionLog {
     }
 
     /// One line, written with a single `write` so a crash leaves at most a partial last line.
+    /// A write that fails (a full disk) is cut back off the file, so the lines appended after
+    /// it, once there is room again, still follow whole lines.
     pub fn append(&mut self, value: &impl Serialize) -> Result<(), LogError> {
         let mut line = serde_json::to_vec(value).expect("log lines serialise");
         line.push(b'\n');
-        self.file.write_all(&line).map_err(|error| LogError::Io { file: self.path.clone(), error })
+        match self.file.write_all(&line) {
+            Ok(()) => {
+                self.len += line.len() as u64;
+                Ok(())
+            }
+            Err(error) => {
+                let _ = self.file.set_len(self.len);
+                let _ = self.file.seek(SeekFrom::Start(self.len));
+                Err(LogError::Io { file: self.path.clone(), error })
+            }
+        }
     }
 
     /// The log line of a session event (labels, samples, trials, deployments; state changes

@@ -34,6 +34,11 @@ const FRAME_HZ: f64 = 30.0;
 const TICK_S: f64 = 0.05;
 /// Messages queued for a tab that does not read; beyond this, messages to it are dropped.
 const QUEUE: usize = 512;
+/// A tab's messages waiting for the session thread at most; beyond this its socket is not read
+/// (TCP pushes back on the sender), so a flooding tab cannot grow the queue or starve the clock.
+const IN_FLIGHT: usize = 64;
+/// Commands the session thread handles before it looks at its clock again.
+const COMMANDS_PER_TURN: usize = 256;
 
 const INDEX_HTML: &str = include_str!("../assets/index.html");
 const APP_JS: &str = include_str!("../assets/app.js");
@@ -50,11 +55,31 @@ pub struct ServeOptions {
     pub card: ModelCard,
 }
 
+/// A message the session thread sends to a tab (one allocation shared by every tab it goes to).
+type Outgoing = Arc<str>;
+
 enum Command {
-    Connect { id: u64, tx: tokio::sync::mpsc::Sender<String> },
-    Disconnect { id: u64 },
-    Text { id: u64, text: String },
-    Binary { id: u64 },
+    Connect {
+        id: u64,
+        tx: tokio::sync::mpsc::Sender<Outgoing>,
+    },
+    Disconnect {
+        id: u64,
+    },
+    /// A text message; the permit is the tab's in-flight slot, freed once it has been handled.
+    Text {
+        id: u64,
+        text: String,
+        _permit: tokio::sync::OwnedSemaphorePermit,
+    },
+    Binary {
+        id: u64,
+    },
+    /// A text message over [`protocol::MAX_MESSAGE_BYTES`], not passed on: its length.
+    TooLarge {
+        id: u64,
+        bytes: usize,
+    },
 }
 
 /// What the web handlers share.
@@ -117,20 +142,26 @@ async fn ws_handler(ws: WebSocketUpgrade, State(app): State<App>) -> Response {
 async fn connection(socket: WebSocket, app: App) {
     let id = app.next_id.fetch_add(1, Ordering::Relaxed);
     let (mut sink, mut stream) = socket.split();
-    let (tx, mut rx) = tokio::sync::mpsc::channel::<String>(QUEUE);
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<Outgoing>(QUEUE);
+    let in_flight = Arc::new(tokio::sync::Semaphore::new(IN_FLIGHT));
     if app.commands.send(Command::Connect { id, tx }).is_err() {
         return;
     }
     let writer = tokio::spawn(async move {
         while let Some(text) = rx.recv().await {
-            if sink.send(Message::Text(text.into())).await.is_err() {
+            if sink.send(Message::Text((*text).into())).await.is_err() {
                 break;
             }
         }
     });
     while let Some(Ok(msg)) = stream.next().await {
         let cmd = match msg {
-            Message::Text(t) => Command::Text { id, text: t.to_string() },
+            Message::Text(t) if t.len() > protocol::MAX_MESSAGE_BYTES => Command::TooLarge { id, bytes: t.len() },
+            Message::Text(t) => {
+                // Waits while this tab has IN_FLIGHT messages unhandled: the socket is not read.
+                let Ok(permit) = in_flight.clone().acquire_owned().await else { break };
+                Command::Text { id, text: t.to_string(), _permit: permit }
+            }
             Message::Binary(_) => Command::Binary { id },
             Message::Close(_) => break,
             Message::Ping(_) | Message::Pong(_) => continue,
@@ -169,7 +200,7 @@ fn text(out: &Out) -> String {
 
 struct Conn {
     id: u64,
-    tx: tokio::sync::mpsc::Sender<String>,
+    tx: tokio::sync::mpsc::Sender<Outgoing>,
     last_seq: Option<u64>,
 }
 
@@ -222,7 +253,9 @@ impl SessionThread {
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => return,
             }
-            while let Ok(cmd) = rx.try_recv() {
+            // A bounded turn: under a flood the clock still runs between batches.
+            for _ in 0..COMMANDS_PER_TURN {
+                let Ok(cmd) = rx.try_recv() else { break };
                 self.command(cmd);
             }
             self.check_heartbeat();
@@ -260,14 +293,15 @@ impl SessionThread {
     }
 
     fn broadcast(&self, msg: &str) {
+        let shared: Outgoing = Arc::from(msg);
         for c in &self.conns {
-            let _ = c.tx.try_send(msg.to_string());
+            let _ = c.tx.try_send(shared.clone());
         }
     }
 
     fn send_to(&self, id: u64, msg: &str) {
         if let Some(c) = self.conns.iter().find(|c| c.id == id) {
-            let _ = c.tx.try_send(msg.to_string());
+            let _ = c.tx.try_send(Arc::from(msg));
         }
     }
 
@@ -379,7 +413,8 @@ impl SessionThread {
                 }
             }
             Command::Binary { id } => self.error(id, None, ProtocolError::Binary.to_string()),
-            Command::Text { id, text } => {
+            Command::TooLarge { id, bytes } => self.error(id, None, ProtocolError::TooLarge(bytes).to_string()),
+            Command::Text { id, text, _permit } => {
                 let Some(conn) = self.conns.iter().find(|c| c.id == id) else { return };
                 let msg = match protocol::parse(&text, conn.last_seq) {
                     Ok(m) => m,

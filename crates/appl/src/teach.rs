@@ -214,8 +214,21 @@ fn resume_session(args: &TeachArgs, dir: &Path) -> Result<Prepared> {
     }
     let hyper = teach_hyper(header.method);
     let card_file = dir.join("model.json");
-    let learner: Box<dyn Learn> = if card_file.exists() {
-        let loaded = checkpoint::load(&card_file).with_context(|| format!("--resume {}", dir.display()))?;
+    // Saving writes the weights, then the card: a kill between the two leaves the new weights
+    // beside the old card. The log holds every sample, so the learner is rebuilt from it then.
+    let loaded = match checkpoint::load(&card_file) {
+        Ok(loaded) => Some(loaded),
+        Err(e @ checkpoint::CheckpointError::Weights { .. }) if card_file.exists() => {
+            eprintln!(
+                "note: {e}; the checkpoint was cut short (a crash while saving), so the model is learned again from the log's {} samples",
+                recovered.samples.len()
+            );
+            None
+        }
+        Err(_) if !card_file.exists() => None,
+        Err(e) => return Err(anyhow::Error::new(e).context(format!("--resume {}", dir.display()))),
+    };
+    let learner: Box<dyn Learn> = if let Some(loaded) = loaded {
         let Model::Apple(l) = loaded.model else { bail!("{} is not an APPLE model", card_file.display()) };
         if loaded.card.method != header.method || loaded.card.library != header.library {
             bail!("{}: its method or library differs from the session log's", card_file.display());

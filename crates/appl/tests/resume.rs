@@ -54,6 +54,16 @@ fn train_args(method: &str, levels: &str, hyper: &str, feedback: u64, out: &Path
     .to_vec()
 }
 
+/// Kill attempts per test: `default`, or `APPL_CRASH_KILLS` (the long run: 20).
+fn attempts(default: usize) -> usize {
+    std::env::var("APPL_CRASH_KILLS").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
+}
+
+/// A budget long enough for `attempts(6)` kills to land: 200 signals, more for the long run.
+fn budget() -> u64 {
+    200 * (attempts(6) as u64 / 6).max(1)
+}
+
 fn train(args: &[String], resume: bool) -> Output {
     let mut a: Vec<&str> = args.iter().map(String::as_str).collect();
     if resume {
@@ -112,6 +122,7 @@ fn a_continuous_run_to_half_its_budget_resumed_to_the_whole_writes_the_same_mode
 /// directory holds a complete checkpoint or none yet.
 fn kill_and_resume(args: &[String], out: &Path, attempts: usize, mut state: u64) -> usize {
     let mut kills = 0;
+    let mut saved = 0;
     for attempt in 0..attempts {
         state ^= state << 13;
         state ^= state >> 7;
@@ -130,6 +141,10 @@ fn kill_and_resume(args: &[String], out: &Path, attempts: usize, mut state: u64)
         child.wait().unwrap();
         kills += 1;
         if out.join("model.json").exists() {
+            // Nothing saved is lost: the card's counter never goes back.
+            let now = card(out)["progress"]["feedback"].as_u64().unwrap();
+            assert!(now >= saved, "attempt {attempt}: the checkpoint went back from {saved} to {now} feedback");
+            saved = now;
             let run = appl(&["run", "--world", "barn:0", "--runs", "1", "--policy", &out.to_string_lossy(), "--json"]);
             // The deployable weights are renamed before the card; a kill between the two leaves
             // the old card and new weights, which `run` refuses and the resume rewrites.
@@ -147,10 +162,14 @@ fn kill_9_at_random_moments_then_resume_ends_with_the_model_of_a_run_that_never_
     let dir = temp_dir("kill");
     let hyper = hyper_file(&dir);
     let (one, killed) = (dir.join("one"), dir.join("killed"));
-    let whole = train(&train_args("apple-disc", "3", &hyper, 200, &one), false);
+    let whole = train(&train_args("apple-disc", "3", &hyper, budget(), &one), false);
     assert!(whole.status.success(), "{}", stderr(&whole));
-    let kills =
-        kill_and_resume(&train_args("apple-disc", "3", &hyper, 200, &killed), &killed, 6, 0x2545_f491_4f6c_dd1d);
+    let kills = kill_and_resume(
+        &train_args("apple-disc", "3", &hyper, budget(), &killed),
+        &killed,
+        attempts(6),
+        0x2545_f491_4f6c_dd1d,
+    );
     assert!(kills >= 2, "only {kills} kills landed");
     assert!(model(&killed) == model(&one), "after {kills} kills the model differs from a run that never stopped");
     std::fs::remove_dir_all(&dir).unwrap();
@@ -163,11 +182,16 @@ fn applr_killed_and_resumed_ends_with_the_model_of_a_run_that_never_stopped() {
     std::fs::write(&hyper, "warmup_steps = 24\nround_steps = 10\n[td3]\nhidden = [32, 32]\nbatch_size = 16\n").unwrap();
     let hyper = hyper.to_string_lossy().into_owned();
     let (one, killed) = (dir.join("one"), dir.join("killed"));
-    let whole = train(&train_args("applr", "3", &hyper, 200, &one), false);
+    let whole = train(&train_args("applr", "3", &hyper, budget(), &one), false);
     assert!(whole.status.success(), "{}", stderr(&whole));
     let c = card(&one);
     assert!(c["resume"]["chunks"][0]["file"].as_str().unwrap().starts_with("replay/"), "{c}");
-    let kills = kill_and_resume(&train_args("applr", "3", &hyper, 200, &killed), &killed, 4, 0x9e37_79b9_7f4a_7c15);
+    let kills = kill_and_resume(
+        &train_args("applr", "3", &hyper, budget(), &killed),
+        &killed,
+        attempts(4),
+        0x9e37_79b9_7f4a_7c15,
+    );
     assert!(kills >= 1, "no kill landed");
     assert!(model(&killed) == model(&one), "after {kills} kills the APPLR model differs from a run that never stopped");
     std::fs::remove_dir_all(&dir).unwrap();

@@ -1,13 +1,11 @@
 //! Fuzz targets for every parser and loader appl reads user files and messages with. Each
 //! target takes arbitrary bytes and must return (an `Err` is fine) without panicking, hanging
-//! or growing memory without bound. They use the crates' public loading APIs only; where the
-//! loader lives in the `appl` binary (library, hyperparameter and nav-config files), the target
-//! repeats its few lines of glue around the same public types and checks.
+//! or growing memory without bound. They call the crates' public loading functions, the same
+//! ones the `appl` binary calls after reading a file.
 
 use appl_learn::feedback::Levels;
 use appl_learn::policy::Method;
 use appl_learn::train::Hyper;
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 /// A fuzz target.
@@ -84,52 +82,25 @@ pub fn params(data: &[u8]) {
     let _ = appl_nav::params::ParamSet::from_file(&write("params.json", data));
 }
 
-/// Library files, as `appl train --library` reads them (`appl::train::load_library`).
+/// Library files, as `appl train --library` reads them, in both formats.
 pub fn library(data: &[u8]) {
-    use appl_nav::params::ParamSet;
+    use appl_nav::params::{LibraryFormat, parse_library};
     let Some(s) = text(data) else { return };
-    let check = |sets: Vec<ParamSet>| {
-        if (1..=256).contains(&sets.len()) {
-            for set in &sets {
-                let _ = set.validate();
-            }
-        }
-    };
-    if let Ok(sets) = serde_json::from_str::<Vec<ParamSet>>(s) {
-        check(sets);
-    }
-    if let Ok(tables) = toml::from_str::<BTreeMap<String, BTreeMap<String, f64>>>(s) {
-        let sets: Result<Vec<ParamSet>, _> = tables.iter().map(|(n, m)| ParamSet::from_map(n, m)).collect();
-        if let Ok(sets) = sets {
-            check(sets);
-        }
+    for format in [LibraryFormat::Json, LibraryFormat::Toml] {
+        let _ = parse_library(s, format);
     }
 }
 
-/// Hyperparameter files, as `appl train --hyper` reads them (`appl::train::load_hyper`): the
-/// TOML overrides merged into the defaults field by field, then deserialised and validated.
+/// Hyperparameter files, as `appl train --hyper` reads them: the TOML overrides merged into
+/// each method's defaults, then validated; a valid one goes on to what it is used for first.
 pub fn hyper(data: &[u8]) {
-    fn merge(into: &mut toml::Table, from: toml::Table) -> Result<(), String> {
-        for (k, v) in from {
-            match (into.get_mut(&k), v) {
-                (None, _) => return Err(format!("unknown field `{k}`")),
-                (Some(toml::Value::Table(t)), toml::Value::Table(v)) => merge(t, v)?,
-                (Some(slot), v) => *slot = v,
-            }
-        }
-        Ok(())
-    }
     let Some(s) = text(data) else { return };
-    let Ok(overrides) = toml::from_str::<toml::Table>(s) else { return };
     for base in
         [Hyper::paper(Method::Discrete, Levels::Discrete(3)), Hyper::paper(Method::Continuous, Levels::Continuous)]
     {
-        let mut merged = toml::Table::try_from(&base).expect("the defaults serialise");
-        if merge(&mut merged, overrides.clone()).is_ok()
-            && let Ok(h) = merged.try_into::<Hyper>()
+        if let Ok(h) = appl_learn::overrides::apply(&base, s)
             && h.validate().is_ok()
         {
-            // What a valid file leads to first: the learner it builds.
             let _ = h.top_speed(&appl_nav::params::ParamSet::library_all());
         }
     }

@@ -17,6 +17,7 @@ pub mod head;
 pub mod nets;
 pub mod observation;
 pub mod optim;
+pub mod overrides;
 pub mod policy;
 pub mod record;
 mod simd;

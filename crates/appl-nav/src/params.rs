@@ -162,6 +162,68 @@ pub enum ParamError {
     File { file: String, message: String },
 }
 
+/// The most sets a library may hold.
+pub const MAX_LIBRARY_SETS: usize = 256;
+
+/// How a library file is written.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LibraryFormat {
+    /// A list of `{"name": …, "values": [8 numbers]}`.
+    Json,
+    /// One table per set, `[name]` with `key = value` lines (unnamed keys keep θ1's values).
+    Toml,
+}
+
+impl LibraryFormat {
+    /// JSON for a `.json` file, TOML otherwise.
+    pub fn of_path(path: &std::path::Path) -> LibraryFormat {
+        if path.extension().is_some_and(|e| e == "json") { LibraryFormat::Json } else { LibraryFormat::Toml }
+    }
+}
+
+/// Why a library file is not acceptable.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LibraryError {
+    #[error("invalid JSON: {0}")]
+    Json(String),
+    #[error("invalid TOML: {0}")]
+    Toml(String),
+    #[error("set `{set}`: {error}")]
+    Set { set: String, error: ParamError },
+    #[error("no parameter sets")]
+    Empty,
+    #[error("{0} sets, at most {MAX_LIBRARY_SETS} are supported")]
+    TooMany(usize),
+}
+
+/// Parses and checks a library (`appl train --library FILE`): 1 to 256 sets, each within the
+/// parameters' hard ranges.
+pub fn parse_library(text: &str, format: LibraryFormat) -> Result<Vec<ParamSet>, LibraryError> {
+    let sets: Vec<ParamSet> = match format {
+        LibraryFormat::Json => serde_json::from_str(text).map_err(|e| LibraryError::Json(e.to_string()))?,
+        LibraryFormat::Toml => {
+            let tables: BTreeMap<String, BTreeMap<String, f64>> =
+                toml::from_str(text).map_err(|e| LibraryError::Toml(e.to_string()))?;
+            tables
+                .iter()
+                .map(|(name, map)| {
+                    ParamSet::from_map(name, map).map_err(|error| LibraryError::Set { set: name.clone(), error })
+                })
+                .collect::<Result<_, _>>()?
+        }
+    };
+    if sets.is_empty() {
+        return Err(LibraryError::Empty);
+    }
+    if sets.len() > MAX_LIBRARY_SETS {
+        return Err(LibraryError::TooMany(sets.len()));
+    }
+    for s in &sets {
+        s.validate().map_err(|error| LibraryError::Set { set: s.name.clone(), error })?;
+    }
+    Ok(sets)
+}
+
 impl ParamSet {
     /// θ1, the Jackal's default TrajectoryPlannerROS configuration.
     pub fn default_dwa() -> ParamSet {

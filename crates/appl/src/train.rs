@@ -13,7 +13,6 @@ use appl_learn::train::{
 use appl_nav::params::ParamSet;
 use appl_world::spec::WorldSpec;
 use clap::Args;
-use std::collections::BTreeMap;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -82,28 +81,8 @@ pub struct TrainArgs {
 /// Reads a library file.
 pub fn load_library(path: &Path) -> Result<Vec<ParamSet>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let sets: Vec<ParamSet> = if path.extension().is_some_and(|e| e == "json") {
-        serde_json::from_str(&text).with_context(|| format!("library {}", path.display()))?
-    } else {
-        let tables: BTreeMap<String, BTreeMap<String, f64>> =
-            toml::from_str(&text).with_context(|| format!("library {}", path.display()))?;
-        tables
-            .iter()
-            .map(|(name, map)| {
-                ParamSet::from_map(name, map).with_context(|| format!("library {}: set `{name}`", path.display()))
-            })
-            .collect::<Result<_>>()?
-    };
-    if sets.is_empty() {
-        bail!("library {}: no parameter sets", path.display());
-    }
-    if sets.len() > 256 {
-        bail!("library {}: {} sets, at most 256 are supported", path.display(), sets.len());
-    }
-    for s in &sets {
-        s.validate().with_context(|| format!("library {}: set `{}`", path.display(), s.name))?;
-    }
-    Ok(sets)
+    appl_nav::params::parse_library(&text, appl_nav::params::LibraryFormat::of_path(path))
+        .with_context(|| format!("library {}", path.display()))
 }
 
 /// `base` with the fields of a TOML file replaced (nested tables merge field by field); an
@@ -113,23 +92,9 @@ pub fn load_hyper<T: serde::Serialize + serde::de::DeserializeOwned>(
     path: &Path,
     validate: impl Fn(&T) -> std::result::Result<(), String>,
 ) -> Result<T> {
-    fn merge(into: &mut toml::Table, from: toml::Table, at: &str) -> std::result::Result<(), String> {
-        for (k, v) in from {
-            let name = if at.is_empty() { k.clone() } else { format!("{at}.{k}") };
-            match (into.get_mut(&k), v) {
-                (None, _) => return Err(format!("unknown field `{name}`")),
-                (Some(toml::Value::Table(t)), toml::Value::Table(v)) => merge(t, v, &name)?,
-                (Some(slot), v) => *slot = v,
-            }
-        }
-        Ok(())
-    }
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let overrides: toml::Table =
-        toml::from_str(&text).with_context(|| format!("hyperparameters {}", path.display()))?;
-    let mut merged = toml::Table::try_from(&base).context("hyperparameters serialise")?;
-    merge(&mut merged, overrides, "").map_err(|m| anyhow::anyhow!("hyperparameters {}: {m}", path.display()))?;
-    let hyper: T = merged.try_into().with_context(|| format!("hyperparameters {}", path.display()))?;
+    let hyper =
+        appl_learn::overrides::apply(&base, &text).with_context(|| format!("hyperparameters {}", path.display()))?;
     validate(&hyper).map_err(|m| anyhow::anyhow!("hyperparameters {}: {m}", path.display()))?;
     Ok(hyper)
 }

@@ -147,27 +147,7 @@ fn no_counter_went_back(before: &[(PathBuf, u64)], after: &[(PathBuf, u64)], whe
 }
 
 fn reproduce_args(out: &Path) -> Vec<String> {
-    [
-        "reproduce",
-        "--out",
-        out.to_str().unwrap(),
-        "--levels",
-        "2,inf",
-        "--apple-budget",
-        "60",
-        "--appli-budget",
-        "600",
-        "--applr-budget",
-        "60",
-        "--worlds",
-        "barn:250",
-        "--runs",
-        "2",
-        "--threads",
-        "2",
-    ]
-    .map(String::from)
-    .to_vec()
+    ["reproduce", "--out", out.to_str().unwrap()].iter().chain(support::TINY_STUDY).map(|a| a.to_string()).collect()
 }
 
 #[test]

@@ -1,5 +1,7 @@
 //! `appl reproduce` end to end on a tiny plan: every stage, the files, resuming, bad flags.
 
+mod support;
+
 use std::process::{Command, Output};
 
 fn appl(args: &[&str]) -> Output {
@@ -15,25 +17,7 @@ fn reproduce_trains_runs_compares_reports_and_resumes_without_redoing_anything()
     let dir = std::env::temp_dir().join(format!("appl-reproduce-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let d = dir.to_str().unwrap();
-    let args = [
-        "reproduce",
-        "--out",
-        d,
-        "--levels",
-        "2,inf",
-        "--apple-budget",
-        "60",
-        "--appli-budget",
-        "600",
-        "--applr-budget",
-        "60",
-        "--worlds",
-        "barn:250",
-        "--runs",
-        "2",
-        "--threads",
-        "2",
-    ];
+    let args: Vec<&str> = ["reproduce", "--out", d].iter().chain(support::TINY_STUDY).copied().collect();
     let o = appl(&args);
     assert!(o.status.success(), "{}", text(&o));
     let out = text(&o);

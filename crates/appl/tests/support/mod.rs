@@ -13,6 +13,25 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use ws::Ws;
 
+/// The tiny study the reproduce tests run (after `reproduce --out DIR`): every stage of the
+/// pipeline at budgets small enough for a test, 7 methods × barn:250 × 2 runs.
+pub const TINY_STUDY: &[&str] = &[
+    "--levels",
+    "2,inf",
+    "--apple-budget",
+    "60",
+    "--appli-budget",
+    "600",
+    "--applr-budget",
+    "60",
+    "--worlds",
+    "barn:250",
+    "--runs",
+    "2",
+    "--threads",
+    "2",
+];
+
 pub fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("appl-rel-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);

@@ -227,10 +227,6 @@ fn mib(kib: u64) -> f64 {
 }
 
 #[test]
-// Out of the default suite until its last press is answered: on a quiet machine the final press of the
-// run (seq 93/94) gets no reply, twice in a row, after the helper saw it pass under load. Run it
-// with `cargo test --release -p appl --test teach_load -- --ignored`.
-#[ignore = "the last press gets no reply on a quiet machine: being investigated (issue 19)"]
 fn fifty_tabs_a_flood_slow_readers_and_dropped_frames_keep_the_pace_memory_and_ticks() {
     let load_s: u64 = std::env::var("APPL_LOAD_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(12);
     let dir = temp_dir("load");
@@ -312,6 +308,12 @@ fn fifty_tabs_a_flood_slow_readers_and_dropped_frames_keep_the_pace_memory_and_t
     let (slow_msgs, joined_s, drained_s) = finisher.join().expect("the load did not end cleanly");
     // Labels wait a second of wall time for late presses.
     teach(&mut t, Duration::from_millis(2500), &mut last_press);
+    // The last press can go out as that pump ends: read on, without pressing, until it is answered.
+    let drain_from = Instant::now();
+    while t.presses.iter().any(|p| p.reply.is_none()) && drain_from.elapsed() < Duration::from_secs(2) {
+        t.pump(Duration::from_millis(50), |_| {});
+    }
+    let drain_ms = drain_from.elapsed().as_secs_f64() * 1e3;
     let end_at = Instant::now();
     sampling.store(false, Ordering::Relaxed);
     sampler.join().unwrap();
@@ -404,7 +406,7 @@ fn fifty_tabs_a_flood_slow_readers_and_dropped_frames_keep_the_pace_memory_and_t
          flood: {sent} messages in {flood_secs:.1} s = {:.0}/s, {replies} replies read\n\
          viewers: {} messages, {:.1} MiB read; slow readers got {slow_msgs:?} of ≥ {frames_broadcast} frames when they finally read\n\
          dropped connections: {}; load threads ended {joined_s:.1} s after the load, slow readers drained at {drained_s:.1} s\n\
-         presses: {} sent, {ended_on} refused as the trial ended, {checked} labels checked; press→ack p50 {lat_p50:.1} ms, max {lat_max:.1} ms\n\
+         presses: {} sent, {ended_on} refused as the trial ended, {checked} labels checked; press→ack p50 {lat_p50:.1} ms, max {lat_max:.1} ms; {drain_ms:.0} ms to answer the last\n\
          server RSS: {:.1} MiB before the load, peak {:.1} MiB (first half {:.1}, second half {:.1}), {:.1} MiB after; VmHWM {:.1} MiB",
         sent as f64 / flood_secs,
         load.viewer_msgs.load(Ordering::Relaxed),

@@ -183,6 +183,7 @@ pub fn main_job() -> Result<()> {
         out: None,
         threads: None,
         levels: "2,3,5,10,inf".into(),
+        bins: None,
         apple_budget: None,
         appli_budget: None,
         applr_budget: None,

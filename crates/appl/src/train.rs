@@ -363,7 +363,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         }
         same_tier(&saved, nav.tier)?;
         same_physics(&saved, args.stack.physics)?;
-        same_bins(args, &saved)?;
+        same_bins(args.bins.as_deref(), &saved).context("--resume")?;
         let resume = match &saved.resume {
             Some(r) => {
                 let state: RoundState = exact_round(&card_file, r, threads, |s: &RoundState| s.collectors.len())?;
@@ -553,16 +553,16 @@ fn apply_bins(args: &TrainArgs, hyper: &mut Hyper) -> Result<()> {
     hyper.validate().map_err(anyhow::Error::msg).with_context(|| format!("--bins {text}"))
 }
 
-/// `--resume` with `--bins`: the checkpoint must have been trained with those bins.
-fn same_bins(args: &TrainArgs, card: &ModelCard) -> Result<()> {
-    let (Some(text), Some(h)) = (&args.bins, card.hyper.apple()) else { return Ok(()) };
+/// A model continued or reused under `--bins` must have been trained with those bins.
+pub fn same_bins(bins: Option<&str>, card: &ModelCard) -> Result<()> {
+    let (Some(text), Some(h)) = (bins, card.hyper.apple()) else { return Ok(()) };
     let same = match text.parse::<BinsChoice>().map_err(anyhow::Error::msg).context("--bins")? {
         BinsChoice::Scheme(s) => h.scale.scheme == s,
         BinsChoice::Edges(e) => h.scale.scheme == BinScheme::Edges && h.scale.edges == e,
     };
     if !same {
         bail!(
-            "--resume: {} was trained with {} bins ({}), not --bins {text}; leave --bins out to continue it, or train a new model with another --out",
+            "{} was trained with {} bins ({}), not --bins {text}; leave --bins out to continue it, or train a new model with another --out",
             card.name,
             h.scale.scheme,
             h.scale.describe(h.levels)

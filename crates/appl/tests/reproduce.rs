@@ -120,6 +120,13 @@ fn reproduce_trains_runs_compares_reports_and_resumes_without_redoing_anything()
     assert!(!o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("trained with --physics jackal"), "{}", text(&o));
     assert_eq!(std::fs::read_to_string(dir.join("runs.jsonl")).unwrap(), runs, "nothing written");
+    // Nor with other feedback bins: the trained models have equal bins.
+    let mut quantile = args.to_vec();
+    quantile.extend(["--bins", "quantile"]);
+    let o = appl(&quantile);
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("was trained with equal bins"), "{}", text(&o));
+    assert_eq!(std::fs::read_to_string(dir.join("runs.jsonl")).unwrap(), runs, "nothing written");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -131,6 +138,8 @@ fn reproduce_refuses_bad_plans_naming_the_flag() {
         (vec!["--runs", "0"], "--runs must be at least 1"),
         (vec!["--apple-budget", "0"], "--apple-budget must be at least 1"),
         (vec!["--threads", "0"], "--threads must be at least 1"),
+        (vec!["--bins", "median"], "--bins"),
+        (vec!["--bins", "0,x,2"], "--bins"),
     ] {
         let mut a = vec!["reproduce", "--out", "/nonexistent/never-created"];
         a.extend(args);
@@ -175,6 +184,11 @@ fn reproduce_slurm_dry_run_prints_every_job_and_refuses_bad_options() {
     // Every value of the plan is spelled out for the jobs, threads = the job's CPUs.
     assert!(out.contains("--levels 2,inf --apple-budget 1000 --appli-budget 1000 --applr-budget 2500 --worlds barn:250,barn:251 --runs 3 --seed 0 --threads 4 --train-tier faithful --deploy sample --physics jackal --slurm-stage train:apple-cont-linf\n"), "{out}");
     assert!(out.contains("--slurm-stage runs:\"$SLURM_ARRAY_TASK_ID\"/5\n"), "{out}");
+    // --bins goes to every job, and only APPLE trains with it (the jobs forward the plan).
+    let o = with(&["--bins", "quantile", "--slurm", "--cpus-per-task", "4", "--dry-run"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let binned = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(binned.matches(" --bins quantile").count(), 8, "{binned}");
     // The array waits for every trainer; the report for them and the array.
     assert!(out.contains("--dependency=afterok:${APPL_TRAIN_APPLE_DISC_L2}:${APPL_TRAIN_APPLE_CONT_L2}:${APPL_TRAIN_APPLE_DISC_LINF}:${APPL_TRAIN_APPLE_CONT_LINF}:${APPL_TRAIN_APPLI}:${APPL_TRAIN_APPLR} --kill-on-invalid-dep=yes"), "{out}");
     assert!(out.contains(":${APPL_TRAIN_APPLR}:${APPL_RUNS} --kill-on-invalid-dep=yes"), "{out}");

@@ -56,6 +56,10 @@ pub struct ReproduceArgs {
     /// Feedback resolutions, comma-separated.
     #[arg(long, default_value = "2,3,5,10,inf")]
     pub levels: String,
+    /// Feedback bins of every APPLE model, as `appl train --bins` takes them: `equal` (the
+    /// default), `equal-top`, `quantile` or explicit edges (`0,0.3,0.6,2`).
+    #[arg(long)]
+    pub bins: Option<String>,
     /// Override the profile's feedback budget of each APPLE model.
     #[arg(long)]
     pub apple_budget: Option<u64>,
@@ -93,6 +97,8 @@ pub struct ReproduceArgs {
 pub struct Plan {
     pub profile: Profile,
     pub levels: Vec<String>,
+    /// `--bins` for every APPLE model (`None`: the hyperparameters' default, equal bins).
+    pub bins: Option<String>,
     pub apple_budget: u64,
     pub appli_budget: u64,
     pub applr_budget: u64,
@@ -131,6 +137,9 @@ impl Plan {
                 bail!("--worlds {spec}: a world is listed twice");
             }
         }
+        if let Some(b) = &args.bins {
+            b.parse::<appl_learn::feedback::BinsChoice>().map_err(anyhow::Error::msg).context("--bins")?;
+        }
         if levels.iter().collect::<BTreeSet<_>>().len() != levels.len() {
             bail!("--levels {}: a resolution is listed twice", args.levels);
         }
@@ -145,6 +154,7 @@ impl Plan {
         let plan = Plan {
             profile: args.profile,
             levels,
+            bins: args.bins.clone(),
             apple_budget: args.apple_budget.unwrap_or(apple),
             appli_budget: args.appli_budget.unwrap_or(appli),
             applr_budget: args.applr_budget.unwrap_or(applr),
@@ -302,6 +312,7 @@ impl Study<'_> {
         let done = card_file.exists().then(|| checkpoint::load(&card_file)).transpose()?;
         if let Some(l) = &done {
             crate::train::same_physics(&l.card, args.physics).with_context(|| format!("model {name}"))?;
+            crate::train::same_bins(plan.bins.as_deref(), &l.card).with_context(|| format!("model {name}"))?;
         }
         if let Some(l) = &done
             && l.card.progress.feedback >= *budget
@@ -323,7 +334,8 @@ impl Study<'_> {
         let train_args = TrainArgs {
             method: method.to_string(),
             levels: levels.clone(),
-            bins: None,
+            // The baselines have no feedback levels to bin.
+            bins: plan.bins.clone().filter(|_| method.starts_with("apple")),
             feedback: Some(*budget),
             seed: plan.seed,
             out: Some(out.clone()),

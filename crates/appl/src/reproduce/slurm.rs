@@ -493,6 +493,9 @@ fn forward(args: &ReproduceArgs, plan: &Plan, dir: &Path, appl: &Path) -> Vec<St
         a.push(flag.into());
         a.push(shell_word(&value));
     }
+    if let Some(bins) = &plan.bins {
+        a.extend(["--bins".into(), shell_word(bins)]);
+    }
     a
 }
 

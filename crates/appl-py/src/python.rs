@@ -109,47 +109,40 @@ fn step_tuple(o: &StepOut) -> StepTuple {
     (o.reward, o.terminated, o.truncated, o.feedback, o.feedback_level, o.reset)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn env_args(
-    world: String,
-    action: String,
-    library: Option<Vec<String>>,
-    reward: String,
-    progress_reward: f64,
-    success_reward: f64,
-    failure_reward: f64,
-    levels: String,
-    noise_std: f64,
-    delay_periods: i64,
-    miss_rate: f64,
-    tier: String,
-    physics: String,
-    noise: bool,
-    nav_config: Option<String>,
-    run: i64,
-    range_clip_m: f64,
-    method: String,
-) -> EnvArgs {
-    EnvArgs {
-        world,
-        action,
-        library,
-        reward,
-        progress_reward,
-        success_reward,
-        failure_reward,
-        levels,
-        noise_std,
-        delay_periods,
-        miss_rate,
-        tier,
-        physics,
-        noise,
-        nav_config,
-        first_run: run,
-        range_clip_m,
-        method,
+/// The environment's arguments from the dict `appl.envs` builds (with every key; a missing
+/// one keeps `EnvArgs::default()`). A value of the wrong type or an unknown key is a
+/// `ConfigError` naming it.
+fn env_args(d: &Bound<'_, PyDict>) -> PyResult<EnvArgs> {
+    fn get<'a, 'py, T: FromPyObject<'a, 'py>>(key: &str, v: &'a Bound<'py, PyAny>, what: &str) -> PyResult<T> {
+        v.extract().map_err(|_| to_py(FieldError::new(key, format!("expected {what}"))))
     }
+    let mut a = EnvArgs::default();
+    for (k, v) in d.iter() {
+        let key: String = k.extract()?;
+        let key = key.as_str();
+        match key {
+            "world" => a.world = get(key, &v, "a world spec string")?,
+            "action" => a.action = get(key, &v, "a string")?,
+            "library" => a.library = get(key, &v, "None or a list of parameter-set strings")?,
+            "reward" => a.reward = get(key, &v, "a string")?,
+            "progress_reward" => a.progress_reward = get(key, &v, "a number")?,
+            "success_reward" => a.success_reward = get(key, &v, "a number")?,
+            "failure_reward" => a.failure_reward = get(key, &v, "a number")?,
+            "levels" => a.levels = get(key, &v, "a string")?,
+            "noise_std" => a.noise_std = get(key, &v, "a number")?,
+            "delay_periods" => a.delay_periods = get(key, &v, "an integer")?,
+            "miss_rate" => a.miss_rate = get(key, &v, "a number")?,
+            "tier" => a.tier = get(key, &v, "a string")?,
+            "physics" => a.physics = get(key, &v, "a string")?,
+            "noise" => a.noise = get(key, &v, "a bool")?,
+            "nav_config" => a.nav_config = get(key, &v, "None or a string")?,
+            "run" => a.first_run = get(key, &v, "an integer")?,
+            "range_clip_m" => a.range_clip_m = get(key, &v, "a number")?,
+            "method" => a.method = get(key, &v, "a string")?,
+            _ => return Err(to_py(FieldError::new(key, "unknown argument"))),
+        }
+    }
+    Ok(a)
 }
 
 fn info_dict<'py>(py: Python<'py>, env: &EnvCore, plan: bool) -> PyResult<Bound<'py, PyDict>> {
@@ -181,52 +174,10 @@ struct Env {
 
 #[pymethods]
 impl Env {
+    /// `args`: the dict `appl.envs.BarnParamsEnv` builds (its keyword arguments, converted).
     #[new]
-    #[pyo3(signature = (world="barn:train".to_string(), action="box".to_string(), library=None, reward="applr".to_string(),
-        progress_reward=1.0, success_reward=20.0, failure_reward=-100.0, levels="inf".to_string(), noise_std=0.0,
-        delay_periods=0, miss_rate=0.0, tier="faithful".to_string(), physics="jackal".to_string(), noise=true,
-        nav_config=None, run=0, range_clip_m=5.0, method="gym".to_string()))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        world: String,
-        action: String,
-        library: Option<Vec<String>>,
-        reward: String,
-        progress_reward: f64,
-        success_reward: f64,
-        failure_reward: f64,
-        levels: String,
-        noise_std: f64,
-        delay_periods: i64,
-        miss_rate: f64,
-        tier: String,
-        physics: String,
-        noise: bool,
-        nav_config: Option<String>,
-        run: i64,
-        range_clip_m: f64,
-        method: String,
-    ) -> PyResult<Env> {
-        let a = env_args(
-            world,
-            action,
-            library,
-            reward,
-            progress_reward,
-            success_reward,
-            failure_reward,
-            levels,
-            noise_std,
-            delay_periods,
-            miss_rate,
-            tier,
-            physics,
-            noise,
-            nav_config,
-            run,
-            range_clip_m,
-            method,
-        );
+    fn new(args: &Bound<'_, PyDict>) -> PyResult<Env> {
+        let a = env_args(args)?;
         guard(|| Ok(Env { core: Mutex::new(EnvCore::new(Arc::new(EnvConfig::new(&a)?), 0, 1)) }))
     }
 
@@ -319,54 +270,11 @@ struct VecEnv {
 
 #[pymethods]
 impl VecEnv {
+    /// `args`: as for `Env`, the same for every sub-environment.
     #[new]
-    #[pyo3(signature = (num_envs, threads=None, world="barn:train".to_string(), action="box".to_string(), library=None,
-        reward="applr".to_string(), progress_reward=1.0, success_reward=20.0, failure_reward=-100.0,
-        levels="inf".to_string(), noise_std=0.0, delay_periods=0, miss_rate=0.0, tier="faithful".to_string(),
-        physics="jackal".to_string(), noise=true, nav_config=None, run=0, range_clip_m=5.0, method="gym".to_string()))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        num_envs: usize,
-        threads: Option<usize>,
-        world: String,
-        action: String,
-        library: Option<Vec<String>>,
-        reward: String,
-        progress_reward: f64,
-        success_reward: f64,
-        failure_reward: f64,
-        levels: String,
-        noise_std: f64,
-        delay_periods: i64,
-        miss_rate: f64,
-        tier: String,
-        physics: String,
-        noise: bool,
-        nav_config: Option<String>,
-        run: i64,
-        range_clip_m: f64,
-        method: String,
-    ) -> PyResult<VecEnv> {
-        let a = env_args(
-            world,
-            action,
-            library,
-            reward,
-            progress_reward,
-            success_reward,
-            failure_reward,
-            levels,
-            noise_std,
-            delay_periods,
-            miss_rate,
-            tier,
-            physics,
-            noise,
-            nav_config,
-            run,
-            range_clip_m,
-            method,
-        );
+    #[pyo3(signature = (num_envs, threads, args))]
+    fn new(num_envs: usize, threads: Option<usize>, args: &Bound<'_, PyDict>) -> PyResult<VecEnv> {
+        let a = env_args(args)?;
         guard(|| Ok(VecEnv { core: Mutex::new(VecCore::new(Arc::new(EnvConfig::new(&a)?), num_envs, threads)?) }))
     }
 

@@ -115,7 +115,7 @@ class BarnParamsEnv(gym.Env):
         kw = _core_kwargs(world, action, library, reward, progress_reward, success_reward, failure_reward, levels,
                           noise_std, delay_periods, miss_rate, tier, physics, noise, nav_config, run, range_clip_m,
                           method)
-        self._core = _appl.Env(**kw)
+        self._core = _appl.Env(kw)
         self._discrete = kw["action"] == "library"
         self._plan = bool(plan_in_info)
         self.library = self._core.library
@@ -203,7 +203,7 @@ class BarnParamsVectorEnv(VectorEnv):
         kw = _core_kwargs(world, action, library, reward, progress_reward, success_reward, failure_reward, levels,
                           noise_std, delay_periods, miss_rate, tier, physics, noise, nav_config, run, range_clip_m,
                           method)
-        self._core = _appl.VecEnv(int(num_envs), None if threads is None else int(threads), **kw)
+        self._core = _appl.VecEnv(int(num_envs), None if threads is None else int(threads), kw)
         self.num_envs = int(num_envs)
         self._discrete = kw["action"] == "library"
         self.library = self._core.library

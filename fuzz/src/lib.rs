@@ -60,13 +60,16 @@ pub fn world_json(data: &[u8]) {
     let _ = appl_world::spec::load_file(&write("world.json", data));
 }
 
-/// World specs (`barn:0-49,ca:7,FILE.npy`): parsed, and loaded when they name few worlds.
+/// World specs (`barn:0-49,ca:7,FILE.npy`): parsed, and loaded when they name a few BARN worlds.
 pub fn world_spec(data: &[u8]) {
     let Some(s) = text(data) else { return };
     if let Ok(spec) = s.parse::<appl_world::spec::WorldSpec>() {
-        // Loading builds every world; only small specs without files are loaded here.
-        let small = spec.sources.len() <= 4
-            && spec.sources.iter().all(|w| !matches!(w, appl_world::spec::WorldSource::File(_)));
+        // Loading builds every world, so only small specs are loaded, and only of BARN worlds:
+        // files have their own targets, and a generated world (`ca:N`) is the generator's
+        // work from an integer seed, up to 0.1 s in a release build and seconds under the
+        // fuzzer's instrumentation (fuzz/regressions/world_spec: `ca:1941`), not parsing.
+        let small =
+            spec.sources.len() <= 4 && spec.sources.iter().all(|w| matches!(w, appl_world::spec::WorldSource::Barn(_)));
         if small {
             let _ = spec.load();
         }

@@ -18,7 +18,42 @@ pub enum NpyError {
     Value { index: usize, value: i64, expected: &'static str },
 }
 
+/// The deepest bracket nesting a `.npy` header may have. numpy writes a flat dict
+/// (`{'descr': '|u1', 'fortran_order': False, 'shape': (10, 10), }`: two deep; a nested
+/// structured dtype, five). npyz's header parser takes time exponential in the nesting, about
+/// doubling with each level: a 171-byte file 49 brackets deep ran for over 100 s (found by
+/// fuzzing, fuzz/regressions/world_npy), so a deeper header is refused before npyz reads it.
+const MAX_HEADER_DEPTH: usize = 8;
+
+/// Checks the header's nesting (only the nesting: everything else is npyz's to judge).
+fn check_header(bytes: &[u8]) -> Result<(), NpyError> {
+    let Some(rest) = bytes.strip_prefix(b"\x93NUMPY") else { return Ok(()) };
+    let (len, header) = match rest {
+        [1, _, a, b, header @ ..] => (u16::from_le_bytes([*a, *b]) as usize, header),
+        [_, _, a, b, c, d, header @ ..] => (u32::from_le_bytes([*a, *b, *c, *d]) as usize, header),
+        _ => return Ok(()),
+    };
+    let (mut depth, mut deepest) = (0usize, 0usize);
+    for &c in &header[..len.min(header.len())] {
+        match c {
+            b'{' | b'[' | b'(' => {
+                depth += 1;
+                deepest = deepest.max(depth);
+            }
+            b'}' | b']' | b')' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    if deepest > MAX_HEADER_DEPTH {
+        return Err(NpyError::Format(format!(
+            "its header nests brackets {deepest} deep, at most {MAX_HEADER_DEPTH} are read"
+        )));
+    }
+    Ok(())
+}
+
 fn open(bytes: &[u8]) -> Result<NpyFile<&[u8]>, NpyError> {
+    check_header(bytes)?;
     let file = NpyFile::new(bytes).map_err(|e| NpyError::Format(e.to_string()))?;
     if file.order() == Order::Fortran && file.shape().len() > 1 {
         return Err(NpyError::FortranOrder);
@@ -115,6 +150,26 @@ pub fn write_path(path: &[Cell]) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// fuzz/regressions/world_npy/timeout-db35c77e…: a header opening 50 brackets kept npyz's
+    /// parser busy for over 100 s; it is now refused at once, naming the nesting.
+    #[test]
+    fn fuzz_timeout_db35c77e_deeply_nested_header_is_refused() {
+        let input =
+            include_bytes!("../../../fuzz/regressions/world_npy/timeout-db35c77e0bd96f4fcd105644ff1557fe85f4be4b");
+        for err in [read_grid(input).unwrap_err(), read_path(input, 30, 30).unwrap_err()] {
+            assert!(matches!(&err, NpyError::Format(m) if m.contains("nests brackets 49 deep")), "{err}");
+        }
+        // What numpy writes, a structured dtype's header included, still opens.
+        let mut g = Grid::new(2, 3);
+        g.set(1, 2, true);
+        assert_eq!(read_grid(&write_grid(&g)).unwrap(), g);
+        let structured = b"{'descr': [('a', '<i4'), ('b', [('c', '<f8')])], 'fortran_order': False, 'shape': (1,), }";
+        let mut file = b"\x93NUMPY\x01\x00".to_vec();
+        file.extend((structured.len() as u16).to_le_bytes());
+        file.extend(structured);
+        assert!(check_header(&file).is_ok());
+    }
 
     #[test]
     fn grid_round_trips_and_rejects_wrong_dtype() {

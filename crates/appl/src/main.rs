@@ -10,6 +10,8 @@ mod fidelity;
 mod figures;
 mod files;
 mod reproduce;
+#[cfg(feature = "ros")]
+mod ros;
 mod run;
 mod teach;
 mod train;
@@ -66,6 +68,11 @@ enum Command {
     /// Compare the fast navigation tier with the faithful one: the same jobs and seeds in both,
     /// a table per parameter set of success, collision, time and plan switches with paired tests.
     Fidelity(fidelity::FidelityArgs),
+    /// APPLE on a ROS 1 graph: `sim` serves appl's simulated Jackal as the Jackal's topics and
+    /// dynamic_reconfigure servers, `deploy` applies a model's θ to move_base at 1 Hz.
+    #[cfg(feature = "ros")]
+    #[command(subcommand)]
+    Ros(ros::RosCommand),
 }
 
 fn main() {
@@ -101,6 +108,8 @@ fn main() {
         Some(Command::Compare(args)) => compare::run(&args),
         Some(Command::Figures(args)) => figures::run(&args),
         Some(Command::Fidelity(args)) => fidelity::run(&args),
+        #[cfg(feature = "ros")]
+        Some(Command::Ros(cmd)) => ros::run(&cmd),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

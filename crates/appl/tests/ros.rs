@@ -1,0 +1,449 @@
+//! `appl ros sim` and `appl ros deploy` against real ROS 1 (issue 17). Each test starts its own
+//! roscore on a free loopback port (ROS_MASTER_URI=http://127.0.0.1:PORT, ROS_IP=127.0.0.1) and
+//! stops it at the end:
+//! - deploy against sim drives an episode to the goal, the sim's planner reconfigured about
+//!   every second;
+//! - the stock Python `dynamic_reconfigure.client.Client` reconfigures the sim and reads the
+//!   values back (clamped as ROS clamps, integers truncated, unknown names refused);
+//! - a rospy script's NaN scan, wrong-size scan and empty plan each give deploy one log line,
+//!   θ stays as it was, and nothing panics.
+//!
+//! Needs Debian's ros-core, python3-rospy, python3-dynamic-reconfigure and the message packages,
+//! and the binary built with `--features ros`. Without ROS it says why and passes — except under
+//! `APPL_REQUIRE_ROS=1` (set by `.ci/run`, which installs them), where it fails.
+#![cfg(feature = "ros")]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// The tests share 2 cores and each runs a real-time simulator: one at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn appl() -> &'static str {
+    env!("CARGO_BIN_EXE_appl")
+}
+
+/// Debian's Python, where its rospy lives (a python3 earlier on PATH, e.g. pyenv's, lacks it).
+fn python3() -> &'static str {
+    if Path::new("/usr/bin/python3").is_file() { "/usr/bin/python3" } else { "python3" }
+}
+
+/// Why this machine cannot run the tests, if it cannot.
+fn missing() -> Option<String> {
+    if Command::new("roscore").arg("--help").stdout(Stdio::null()).stderr(Stdio::null()).status().is_err() {
+        return Some("roscore is not installed (Debian: apt-get install ros-core)".into());
+    }
+    let import = Command::new(python3())
+        .args(["-c", "import rospy, dynamic_reconfigure.client, sensor_msgs.msg, nav_msgs.msg"])
+        .output();
+    match import {
+        Ok(o) if o.status.success() => None,
+        _ => Some(
+            "Debian's python3 cannot import rospy, dynamic_reconfigure, sensor_msgs and nav_msgs (Debian: apt-get install python3-rospy python3-dynamic-reconfigure python3-sensor-msgs python3-nav-msgs)".into(),
+        ),
+    }
+}
+
+/// Runs `body` unless ROS is missing; then says why (or fails under APPL_REQUIRE_ROS=1).
+fn with_ros(body: impl FnOnce(&Master)) {
+    if let Some(why) = missing() {
+        assert!(std::env::var_os("APPL_REQUIRE_ROS").is_none(), "APPL_REQUIRE_ROS is set but {why}");
+        eprintln!("skipping the ROS test: {why}");
+        return;
+    }
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let master = Master::start();
+    body(&master);
+}
+
+/// A roscore of the test's own, on a free loopback port, stopped when dropped.
+struct Master {
+    dir: PathBuf,
+    uri: String,
+    core: Child,
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+impl Master {
+    fn start() -> Master {
+        use std::os::unix::process::CommandExt;
+        let port = free_port();
+        let dir = std::env::temp_dir().join(format!("appl-ros-{}-{port}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let uri = format!("http://127.0.0.1:{port}");
+        let log = std::fs::File::create(dir.join("roscore.log")).unwrap();
+        let core = Command::new("roscore")
+            .args(["-p", &port.to_string()])
+            .env("ROS_MASTER_URI", &uri)
+            .env("ROS_IP", "127.0.0.1")
+            .env_remove("ROS_HOSTNAME")
+            .env("ROS_HOME", &dir)
+            .stdout(log.try_clone().unwrap())
+            .stderr(log)
+            // Its own process group, so that stopping it stops rosmaster and rosout too.
+            .process_group(0)
+            .spawn()
+            .unwrap();
+        let master = Master { dir, uri, core };
+        let start = Instant::now();
+        // Up once rosout has registered (the master answers before that).
+        while !master
+            .python("import rosgraph; import sys; sys.exit(0 if rosgraph.Master('/t').lookupNode('/rosout') else 1)")
+        {
+            assert!(start.elapsed() < Duration::from_secs(60), "roscore did not come up:\n{}", master.log());
+            std::thread::sleep(Duration::from_millis(300));
+        }
+        master
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(self.dir.join("roscore.log")).unwrap_or_default()
+    }
+
+    fn env(&self, c: &mut Command) {
+        c.env("ROS_MASTER_URI", &self.uri)
+            .env("ROS_IP", "127.0.0.1")
+            .env_remove("ROS_HOSTNAME")
+            .env("ROS_HOME", &self.dir);
+    }
+
+    /// Whether a short python3 snippet exits 0 against this master.
+    fn python(&self, code: &str) -> bool {
+        let mut c = Command::new(python3());
+        c.args(["-c", code]).stdout(Stdio::null()).stderr(Stdio::null());
+        self.env(&mut c);
+        c.status().is_ok_and(|s| s.success())
+    }
+
+    /// A process with its output collected line by line.
+    fn spawn(&self, program: &str, args: &[&str]) -> Proc {
+        let mut c = Command::new(program);
+        c.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
+        self.env(&mut c);
+        Proc::start(c, args.first().copied().unwrap_or(program))
+    }
+}
+
+impl Drop for Master {
+    fn drop(&mut self) {
+        let group = format!("-{}", self.core.id());
+        let _ = Command::new("kill").args(["-INT", "--", &group]).stderr(Stdio::null()).status();
+        let start = Instant::now();
+        while self.core.try_wait().ok().flatten().is_none() && start.elapsed() < Duration::from_secs(10) {
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let _ = Command::new("kill").args(["-KILL", "--", &group]).stderr(Stdio::null()).status();
+        let _ = self.core.wait();
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// A child whose stdout and stderr lines are gathered as they come.
+struct Proc {
+    name: String,
+    child: Child,
+    lines: Arc<Mutex<Vec<String>>>,
+}
+
+impl Proc {
+    fn start(mut c: Command, name: &str) -> Proc {
+        let mut child = c.spawn().unwrap();
+        let lines = Arc::new(Mutex::new(Vec::new()));
+        for stream in [
+            Box::new(child.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>,
+            Box::new(child.stderr.take().unwrap()),
+        ] {
+            let lines = lines.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(stream).lines().map_while(Result::ok) {
+                    lines.lock().unwrap().push(line);
+                }
+            });
+        }
+        Proc { name: name.into(), child, lines }
+    }
+
+    fn lines(&self) -> Vec<String> {
+        self.lines.lock().unwrap().clone()
+    }
+
+    fn text(&self) -> String {
+        format!("--- {}:\n{}", self.name, self.lines().join("\n"))
+    }
+
+    /// Waits until a line satisfies `pred`, failing after `limit`.
+    fn wait_for(&mut self, what: &str, limit: Duration, pred: impl Fn(&str) -> bool) -> String {
+        let start = Instant::now();
+        loop {
+            if let Some(l) = self.lines().into_iter().find(|l| pred(l)) {
+                return l;
+            }
+            if let Ok(Some(status)) = self.child.try_wait() {
+                std::thread::sleep(Duration::from_millis(200)); // let the readers drain
+                if let Some(l) = self.lines().into_iter().find(|l| pred(l)) {
+                    return l;
+                }
+                panic!("{} exited ({status}) before {what}\n{}", self.name, self.text());
+            }
+            assert!(start.elapsed() < limit, "no {what} within {limit:?}\n{}", self.text());
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    fn alive(&mut self) -> bool {
+        self.child.try_wait().ok().flatten().is_none()
+    }
+
+    fn stop(&mut self) {
+        let _ = Command::new("kill").args(["-INT", &self.child.id().to_string()]).stderr(Stdio::null()).status();
+        let start = Instant::now();
+        while self.alive() && start.elapsed() < Duration::from_secs(5) {
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+fn sim(master: &Master, extra: &[&str]) -> Proc {
+    let mut args = vec!["ros", "sim", "--world", "barn:42", "--seed", "0"];
+    args.extend(extra);
+    let mut p = master.spawn(appl(), &args);
+    p.name = "appl ros sim".into();
+    p.wait_for("the sim's ready line", Duration::from_secs(60), |l| l.starts_with("ready:"));
+    p
+}
+
+fn deploy(master: &Master, model: &Path, extra: &[&str]) -> Proc {
+    let mut args = vec!["ros", "deploy", "--policy", model.to_str().unwrap()];
+    args.extend(extra);
+    let mut p = master.spawn(appl(), &args);
+    p.name = "appl ros deploy".into();
+    p.wait_for("deploy's ready line", Duration::from_secs(60), |l| l.starts_with("ready:"));
+    p
+}
+
+/// A small discrete APPLE model (what `appl run --policy` takes).
+fn model(dir: &Path) -> PathBuf {
+    let out = dir.join("model");
+    let o = Command::new(appl())
+        .args(["train", "--feedback", "20", "--world", "barn:0", "--out", out.to_str().unwrap(), "--quiet"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "training failed: {}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+/// Sim times of the reconfigure requests the sim logged for `namespace`.
+fn reconfigure_times(sim: &Proc, namespace: &str) -> Vec<f64> {
+    sim.lines()
+        .iter()
+        .filter_map(|l| {
+            let rest = l.strip_prefix("reconfigure t=")?;
+            let (t, what) = rest.split_once(' ')?;
+            what.starts_with(&format!("{namespace}:")).then(|| t.parse().ok())?
+        })
+        .collect()
+}
+
+#[test]
+fn deploy_drives_the_sim_to_the_goal_reconfiguring_it_every_second() {
+    with_ros(|master| {
+        let model = model(&master.dir);
+        let mut sim = sim(master, &[]);
+        let mut deploy = deploy(master, &model, &[]);
+        let end = sim.wait_for("the episode's end", Duration::from_secs(150), |l| l.starts_with("end "));
+        let end: serde_json::Value = serde_json::from_str(end.strip_prefix("end ").unwrap()).unwrap();
+        assert!(deploy.alive(), "deploy exited\n{}", deploy.text());
+        deploy.stop();
+        let all = format!("{}\n{}", sim.text(), deploy.text());
+        assert_eq!(end["status"], "success", "{all}");
+        let time_s = end["time_s"].as_f64().unwrap();
+        let planner = reconfigure_times(&sim, "/move_base/TrajectoryPlannerROS");
+        assert_eq!(end["planner_reconfigures"].as_u64().unwrap() as usize, planner.len(), "{all}");
+        // Deploy decides once a (wall) second and the sim runs at 1× real time.
+        assert!(planner.len() as f64 >= 0.7 * time_s, "{} planner reconfigures in {time_s} s\n{all}", planner.len());
+        assert!(planner[0] < 5.0, "the first θ came at t={} s\n{all}", planner[0]);
+        let gaps: Vec<f64> = planner.windows(2).map(|w| w[1] - w[0]).collect();
+        assert!(gaps.iter().all(|&g| g < 2.5), "gaps between θs: {gaps:?}\n{all}");
+        for inflater in ["/move_base/global_costmap/inflater_layer", "/move_base/local_costmap/inflater_layer"] {
+            let n = reconfigure_times(&sim, inflater).len();
+            assert!(n + 1 >= planner.len(), "{inflater}: {n} requests for {} planner ones\n{all}", planner.len());
+        }
+        assert!(deploy.lines().iter().filter(|l| l.contains(" applied θ ")).count() >= planner.len() - 1, "{all}");
+        assert!(!all.contains("panicked"), "{all}");
+    });
+}
+
+const CLIENT: &str = r#"
+import json, sys, time
+import rospy
+from dynamic_reconfigure.client import Client, DynamicReconfigureParameterException
+rospy.init_node("appl_test_client", anonymous=True)
+planner = Client("/move_base/TrajectoryPlannerROS", timeout=30)
+start = planner.get_configuration(timeout=30)
+applied = planner.update_configuration({"max_vel_x": 1.2, "vx_samples": 9.7, "max_vel_theta": 25.0, "path_distance_bias": 0.5})
+deadline = time.time() + 10
+while planner.get_configuration()["max_vel_x"] != 1.2 and time.time() < deadline:
+    time.sleep(0.1)
+back = dict(planner.get_configuration())
+inflater = Client("/move_base/local_costmap/inflater_layer", timeout=30)
+radius = inflater.update_configuration({"inflation_radius": 0.45})["inflation_radius"]
+try:
+    planner.update_configuration({"no_such_parameter": 1.0})
+    unknown = "accepted"
+except DynamicReconfigureParameterException:
+    unknown = "refused"
+keys = ["max_vel_x", "vx_samples", "max_vel_theta", "min_vel_theta", "path_distance_bias", "vtheta_samples"]
+print("RESULT " + json.dumps({
+    "start": {k: start[k] for k in keys},
+    "applied": {k: applied[k] for k in keys},
+    "back": {k: back[k] for k in keys},
+    "radius": radius,
+    "unknown": unknown,
+    "descriptions": sorted(p["name"] for p in planner.get_parameter_descriptions()),
+}))
+"#;
+
+#[test]
+fn the_stock_dynamic_reconfigure_client_reconfigures_the_sim_and_reads_it_back() {
+    with_ros(|master| {
+        let mut sim = sim(master, &["--linger"]);
+        let mut client = master.spawn(python3(), &["-c", CLIENT]);
+        client.name = "dynamic_reconfigure client".into();
+        let line = client.wait_for("the client's result", Duration::from_secs(90), |l| l.starts_with("RESULT "));
+        let all = format!("{}\n{}", sim.text(), client.text());
+        let r: serde_json::Value = serde_json::from_str(line.strip_prefix("RESULT ").unwrap()).unwrap();
+        // The sim starts at θ1, the Jackal's values.
+        assert_eq!(
+            r["start"],
+            serde_json::json!({"max_vel_x": 0.5, "vx_samples": 6, "max_vel_theta": 1.57, "min_vel_theta": -1.57, "path_distance_bias": 0.75, "vtheta_samples": 20}),
+            "{all}"
+        );
+        // ROS's answer: the applied configuration, clamped to the description, ints cast by the client.
+        let applied = serde_json::json!({"max_vel_x": 1.2, "vx_samples": 9, "max_vel_theta": 20.0, "min_vel_theta": -1.57, "path_distance_bias": 0.5, "vtheta_samples": 20});
+        assert_eq!(r["applied"], applied, "{all}");
+        assert_eq!(r["back"], applied, "{all}");
+        assert_eq!(r["radius"], 0.45, "{all}");
+        assert_eq!(r["unknown"], "refused", "{all}");
+        assert_eq!(
+            r["descriptions"],
+            serde_json::json!([
+                "goal_distance_bias",
+                "max_vel_theta",
+                "max_vel_x",
+                "min_vel_theta",
+                "occdist_scale",
+                "path_distance_bias",
+                "vtheta_samples",
+                "vx_samples"
+            ]),
+            "{all}"
+        );
+        // The stack runs with what the servers hold.
+        sim.wait_for("the planner's new θ", Duration::from_secs(10), |l| {
+            l.starts_with("θ now max_vel_x=1.2,max_vel_theta=20,vx_samples=9,")
+        });
+        sim.wait_for("the local inflater's radius", Duration::from_secs(10), |l| {
+            l.starts_with("θ now ") && l.ends_with("inflation_radius=0.45")
+        });
+        assert!(!all.contains("panicked"), "{all}");
+    });
+}
+
+const BAD_INPUT: &str = r#"
+import math, sys, time
+import rospy
+from sensor_msgs.msg import LaserScan
+from nav_msgs.msg import Path, Odometry
+from geometry_msgs.msg import PoseStamped
+rospy.init_node("appl_bad_input", anonymous=True)
+scan_pub = rospy.Publisher("/bad/scan", LaserScan, queue_size=1)
+plan_pub = rospy.Publisher("/bad/plan", Path, queue_size=1)
+odom_pub = rospy.Publisher("/bad/odom", Odometry, queue_size=1)
+def scan(ranges):
+    s = LaserScan()
+    s.header.frame_id = "front_laser"
+    s.angle_min, s.angle_max = -2.35619, 2.35619
+    s.angle_increment = 4.71238 / 719
+    s.range_min, s.range_max = 0.1, 30.0
+    s.ranges = ranges
+    return s
+def plan(n):
+    p = Path()
+    p.header.frame_id = "odom"
+    for i in range(n):
+        q = PoseStamped()
+        q.header.frame_id = "odom"
+        q.pose.position.x = 0.025 * i
+        q.pose.orientation.w = 1.0
+        p.poses.append(q)
+    return p
+odom = Odometry()
+odom.header.frame_id = "odom"
+odom.pose.pose.orientation.w = 1.0
+good = [2.0] * 720
+nan = list(good); nan[3] = float("nan")
+phases = [("good", scan(good), plan(80)), ("nan", scan(nan), plan(80)), ("size", scan([2.0] * 100), plan(80)),
+          ("empty", scan(good), plan(0)), ("good again", scan(good), plan(80))]
+for name, s, p in phases:
+    print("PHASE " + name, flush=True)
+    end = time.time() + 4.0
+    while time.time() < end and not rospy.is_shutdown():
+        scan_pub.publish(s); plan_pub.publish(p); odom_pub.publish(odom)
+        time.sleep(0.1)
+print("DONE", flush=True)
+"#;
+
+#[test]
+fn bad_input_gets_one_log_line_keeps_theta_and_panics_nothing() {
+    with_ros(|master| {
+        let model = model(&master.dir);
+        let _sim = sim(master, &["--linger"]);
+        let config = master.dir.join("bad.toml");
+        std::fs::write(&config, "[topics]\nscan = \"/bad/scan\"\nplan = \"/bad/plan\"\nodometry = \"/bad/odom\"\n")
+            .unwrap();
+        let mut deploy = deploy(master, &model, &["--config", config.to_str().unwrap()]);
+        let mut script = master.spawn(python3(), &["-c", BAD_INPUT]);
+        script.name = "rospy publisher".into();
+        script.wait_for("the script's end", Duration::from_secs(60), |l| l == "DONE");
+        // One more decision on the good input of the last phase has had time to happen.
+        std::thread::sleep(Duration::from_millis(1500));
+        assert!(deploy.alive(), "deploy exited\n{}", deploy.text());
+        let lines = deploy.lines();
+        let all = format!("{}\n{}", deploy.text(), script.text());
+        let count = |needle: &str| lines.iter().filter(|l| l.contains(needle)).count();
+        assert_eq!(count("is NaN"), 1, "{all}");
+        assert_eq!(count("ranges, but angle_min"), 1, "{all}");
+        assert_eq!(count("the plan is empty"), 1, "{all}");
+        let first_bad = lines.iter().position(|l| l.contains("is NaN")).unwrap();
+        let recovered = lines
+            .iter()
+            .position(|l| l.contains("recovered from:") && l.contains("plan-empty"))
+            .unwrap_or_else(|| panic!("no recovery after the bad input\n{all}"));
+        assert!(lines[..first_bad].iter().any(|l| l.contains(" applied θ ")), "no θ before the bad input\n{all}");
+        assert!(
+            !lines[first_bad..recovered].iter().any(|l| l.contains(" applied θ ")),
+            "θ was changed during bad input\n{all}"
+        );
+        assert!(
+            lines[first_bad..recovered].iter().all(|l| !l.contains("no decision") || l.contains("keeping θ")),
+            "{all}"
+        );
+        assert!(lines[recovered..].iter().any(|l| l.contains(" applied θ ")), "no θ after recovering\n{all}");
+        assert!(!all.contains("panicked"), "{all}");
+    });
+}

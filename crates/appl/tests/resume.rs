@@ -170,6 +170,7 @@ fn kill_9_at_random_moments_then_resume_ends_with_the_model_of_a_run_that_never_
         attempts(6),
         0x2545_f491_4f6c_dd1d,
     );
+    eprintln!("train (discrete APPLE): {kills} of {} kills landed, the model is the same", attempts(6));
     assert!(kills >= 2, "only {kills} kills landed");
     assert!(model(&killed) == model(&one), "after {kills} kills the model differs from a run that never stopped");
     std::fs::remove_dir_all(&dir).unwrap();
@@ -192,6 +193,7 @@ fn applr_killed_and_resumed_ends_with_the_model_of_a_run_that_never_stopped() {
         attempts(4),
         0x9e37_79b9_7f4a_7c15,
     );
+    eprintln!("train (APPLR): {kills} of {} kills landed, the model is the same", attempts(4));
     assert!(kills >= 1, "no kill landed");
     assert!(model(&killed) == model(&one), "after {kills} kills the APPLR model differs from a run that never stopped");
     std::fs::remove_dir_all(&dir).unwrap();

@@ -168,7 +168,11 @@ fn reproduce_killed_at_random_moments_and_run_again_ends_with_the_study_of_a_run
     let args = reproduce_args(&killed);
     let mut state = 0x2545_f491_4f6c_dd1d_u64;
     let (mut landed, mut lines_before, mut counters) = (0, String::new(), Vec::new());
-    for attempt in 0..n {
+    // n kills that land: a try that comes after the study finished does not count (at most 2n tries).
+    for attempt in 0..2 * n {
+        if landed == n {
+            break;
+        }
         // Early moments more often: most of the study's files are written in its first part.
         let wait = 100 + next(&mut state) % (whole_ms / 2).max(200);
         let mut child = Command::new(env!("CARGO_BIN_EXE_appl"))
@@ -224,7 +228,7 @@ fn reproduce_killed_at_random_moments_and_run_again_ends_with_the_study_of_a_run
     eprintln!(
         "reproduce: {landed} of {n} kills landed (a whole study takes {whole_ms} ms); the study finished the same"
     );
-    assert!(landed * 2 >= n, "only {landed} of {n} kills landed before the study ended");
+    assert!(landed == n, "only {landed} of {n} kills landed in {} tries", 2 * n);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

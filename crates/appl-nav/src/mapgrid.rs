@@ -122,6 +122,13 @@ impl MapGrid {
         self.dist[k]
     }
 
+    /// The distance of cell `(mx, my)` if the search has already reached it (running no
+    /// further): a lower bound for free where it has, and no work where it has not.
+    pub fn settled(&self, mx: usize, my: usize) -> Option<u32> {
+        let k = my * self.nx + mx;
+        (self.mark[k] == self.generation).then_some(self.dist[k])
+    }
+
     /// Pops one cell and discovers its neighbours in the order x−1, x+1, y−1, y+1.
     fn expand_one(&mut self, costmap: &Costmap2D) -> bool {
         let Some(c) = self.queue.pop_front() else { return false };

@@ -249,6 +249,7 @@ impl MoveBase {
             local_planner.tp.grid_evaluation = crate::mapgrid::Evaluation::Eager;
             local_planner.tp.use_clearance = false;
             local_planner.tp.use_outline_cache = false;
+            local_planner.tp.bound_rollouts = false;
         }
         let mut recoveries = vec![Recovery::ConservativeReset];
         if cfg.clearing_rotation_allowed {

@@ -160,6 +160,16 @@ pub struct TrajectoryPlanner {
     /// The fast tier's departure: score (footprint, cell cost, distances) every this many
     /// rollout steps and the last; 1 (faithful) scores every step.
     pub collision_stride: usize,
+    /// Score only the rollouts whose lower bound can still beat the best (exact; off in
+    /// reference mode and while recording rollouts).
+    pub bound_rollouts: bool,
+    /// Rollouts scored so far (`generate` calls), for tests and benchmarks.
+    pub generated: u64,
+    samples: Vec<(f64, f64)>,
+    /// The candidates of [`Self::best_by_bounds`] and their last cells (kept for their
+    /// allocations).
+    bounds: std::collections::BinaryHeap<Candidate>,
+    bound_ends: Vec<(usize, usize)>,
     pub rollouts: Vec<Trajectory>,
     scratch: Trajectory,
 }
@@ -192,6 +202,11 @@ impl TrajectoryPlanner {
             use_outline_cache: true,
             outline_cache: OutlineCache::default(),
             collision_stride: 1,
+            bound_rollouts: true,
+            generated: 0,
+            samples: vec![],
+            bounds: Default::default(),
+            bound_ends: vec![],
             rollouts: vec![],
             scratch: Trajectory::default(),
             cfg: cfg.clone(),
@@ -289,22 +304,31 @@ impl TrajectoryPlanner {
         let better = |t: &Trajectory, best: &Trajectory| t.cost >= 0.0 && (t.cost < best.cost || best.cost < 0.0);
 
         if !self.escaping {
+            // The samples in ROS's order: per vx, first (vx, 0), then vθ from its minimum up.
+            self.samples.clear();
             let mut vx_samp = min_vx;
             for _ in 0..c.vx_samples {
-                let t = self.generate(costmap, pose, vel, vx_samp, 0.0);
-                if better(t, &best) {
-                    best.clone_from(t);
-                }
+                self.samples.push((vx_samp, 0.0));
                 let mut vth_samp = min_vth;
                 for _ in 0..c.vtheta_samples.saturating_sub(1) {
-                    let t = self.generate(costmap, pose, vel, vx_samp, vth_samp);
-                    if better(t, &best) {
-                        best.clone_from(t);
-                    }
+                    self.samples.push((vx_samp, vth_samp));
                     vth_samp += dvth;
                 }
                 vx_samp += dvx;
             }
+            let samples = std::mem::take(&mut self.samples);
+            let (pdist, gdist, odist) = self.weights();
+            if self.bound_rollouts && !self.record_rollouts && pdist >= 0.0 && gdist >= 0.0 && odist >= 0.0 {
+                best = self.best_by_bounds(costmap, pose, vel, &samples);
+            } else {
+                for &(vx_samp, vth_samp) in &samples {
+                    let t = self.generate(costmap, pose, vel, vx_samp, vth_samp);
+                    if better(t, &best) {
+                        best.clone_from(t);
+                    }
+                }
+            }
+            self.samples = samples;
         }
 
         // In-place rotations toward open space (lookahead on the goal grid).
@@ -446,6 +470,59 @@ impl TrajectoryPlanner {
         }
     }
 
+    /// The first of the lowest-cost valid rollouts among `samples` — what scoring them all in
+    /// order and keeping each strictly better one gives — without scoring those that cannot win.
+    ///
+    /// A valid rollout costs `pdist·p + gdist·g + odist·occ`: p and g are the hop distances of its
+    /// last point to the plan and to the local goal, and occ is a maximum that includes that
+    /// point's cell cost. Two lower bounds follow (the weights are non-negative and rounding is
+    /// monotone): a cheap one, with p ≥ 0 and g ≥ the cell distance |Δx| + |Δy| to the goal cell
+    /// (the grid is 4-connected), and a tighter one, with the distance fields' values at the last
+    /// point where their lazy searches have already reached it. Only the kinematics are
+    /// integrated for them. Candidates are taken in order of (bound, sample index): one with a
+    /// cheap bound gets its tighter bound and goes back; one with a tighter bound is scored. It
+    /// stops when the next bound exceeds the best (cost, index) — see [`first_cheapest`].
+    fn best_by_bounds(&mut self, costmap: &Costmap2D, pose: [f64; 3], vel: Vel, samples: &[(f64, f64)]) -> Trajectory {
+        let (_, gdist, odist) = self.weights();
+        let goal = self.goal_map.goal.and_then(|g| costmap.world_to_map(g[0], g[1]));
+        let mut heap = std::mem::take(&mut self.bounds).into_vec();
+        heap.clear();
+        self.bound_ends.clear();
+        for (k, &(vx_samp, vth_samp)) in samples.iter().enumerate() {
+            // A last point off the map makes the rollout invalid: it can never be the best.
+            let [x, y] = self.rollout_end(pose, vel, vx_samp, vth_samp);
+            let end = costmap.world_to_map(x, y);
+            self.bound_ends.push(end.unwrap_or_default());
+            let Some((cx, cy)) = end else { continue };
+            let hops = goal.map_or(0, |(gx, gy)| cx.abs_diff(gx) + cy.abs_diff(gy));
+            let bound = gdist * hops as f64 + odist * costmap.cost(cx, cy) as f64;
+            heap.push(Candidate::new(bound, k, false));
+        }
+        let mut heap = std::collections::BinaryHeap::from(heap);
+        let mut best = Trajectory { cost: -1.0, ..Default::default() };
+        let mut search = BoundedSearch { tp: self, costmap, pose, vel, samples, best: &mut best };
+        first_cheapest(&mut search, &mut heap);
+        self.bounds = heap;
+        best
+    }
+
+    /// The last point [`Self::generate`] scores for a sample: the same integration, unscored.
+    fn rollout_end(&self, pose: [f64; 3], vel: Vel, vx_samp: f64, vth_samp: f64) -> [f64; 2] {
+        let c = &self.cfg;
+        let (num_steps, dt) = rollout_steps(c, vx_samp, vth_samp);
+        let [mut x, mut y, mut th] = pose;
+        let (mut vx, mut vy, mut vth) = (vel.x, vel.y, vel.th);
+        for _ in 0..num_steps - 1 {
+            let sc = th.sin_cos();
+            vx = ramp(vx_samp, vx, c.acc_lim_x, dt);
+            vy = ramp(0.0, vy, c.acc_lim_y, dt);
+            vth = ramp(vth_samp, vth, c.acc_lim_theta, dt);
+            advance(&mut x, &mut y, th, sc, vx, vy, dt);
+            th += vth * dt;
+        }
+        [x, y]
+    }
+
     /// `generateTrajectory` for sample `(vx_samp, 0, vth_samp)` from `pose` at velocity `vel`.
     pub(crate) fn generate(
         &mut self,
@@ -455,15 +532,9 @@ impl TrajectoryPlanner {
         vx_samp: f64,
         vth_samp: f64,
     ) -> &Trajectory {
+        self.generated += 1;
         let c = &self.cfg;
-        let vmag = vx_samp.abs(); // hypot(vx, 0)
-        // [quirk] the angular term is not multiplied by sim_time.
-        let mut num_steps =
-            ((vmag * c.sim_time / c.sim_granularity).max(vth_samp.abs() / c.angular_sim_granularity) + 0.5) as i64;
-        if num_steps == 0 {
-            num_steps = 1;
-        }
-        let dt = c.sim_time / num_steps as f64;
+        let (num_steps, dt) = rollout_steps(c, vx_samp, vth_samp);
         let impossible = self.path_map.obstacle_costs();
         let mut traj = std::mem::take(&mut self.scratch);
         traj.points.clear();
@@ -529,6 +600,108 @@ impl TrajectoryPlanner {
 
 /// Side of the blocks of the free-space shortcut, cells.
 const BLOCK: usize = 8;
+
+/// A rollout waiting in [`first_cheapest`]: its lower bound (non-negative, so its bit pattern
+/// orders as its value does), its sample index, and whether the bound is already the tight one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+struct Candidate(std::cmp::Reverse<(u64, usize, bool)>);
+
+impl Candidate {
+    fn new(bound: f64, k: usize, tight: bool) -> Self {
+        debug_assert!(bound >= 0.0);
+        Candidate(std::cmp::Reverse((bound.to_bits(), k, tight)))
+    }
+}
+
+/// What [`first_cheapest`] asks of the rollouts.
+trait Candidates {
+    /// The tight lower bound of candidate `k`'s cost, or `None` if it is certainly invalid.
+    fn tighten(&mut self, k: usize) -> Option<f64>;
+    /// Scores candidate `k`: its cost, or `None` if invalid.
+    fn score(&mut self, k: usize) -> Option<f64>;
+    /// Keeps the candidate scored last as the best so far.
+    fn keep(&mut self);
+}
+
+/// The index of the first candidate (lowest index) among those of lowest cost — what scoring
+/// every candidate in index order and keeping each strictly cheaper one chooses — scoring only
+/// candidates whose bound can still win: they are taken in order of (bound, index), a cheap
+/// bound is first replaced by the tight one, and the search stops when the next (bound, index)
+/// exceeds the best (cost, index). Needs cheap ≤ tight ≤ cost for every valid candidate.
+fn first_cheapest(c: &mut impl Candidates, heap: &mut std::collections::BinaryHeap<Candidate>) -> Option<usize> {
+    let mut best: Option<(f64, usize)> = None;
+    while let Some(Candidate(std::cmp::Reverse((bits, k, tight)))) = heap.pop() {
+        let bound = f64::from_bits(bits);
+        if let Some((cost, best_k)) = best
+            && (bound > cost || (bound == cost && k > best_k))
+        {
+            break;
+        }
+        if !tight {
+            if let Some(t) = c.tighten(k) {
+                heap.push(Candidate::new(t.max(bound), k, true));
+            }
+            continue;
+        }
+        if let Some(cost) = c.score(k)
+            && best.is_none_or(|(b, bk)| cost < b || (cost == b && k < bk))
+        {
+            best = Some((cost, k));
+            c.keep();
+        }
+    }
+    best.map(|(_, k)| k)
+}
+
+/// [`Candidates`] over a cycle's rollouts.
+struct BoundedSearch<'a> {
+    tp: &'a mut TrajectoryPlanner,
+    costmap: &'a Costmap2D,
+    pose: [f64; 3],
+    vel: Vel,
+    samples: &'a [(f64, f64)],
+    best: &'a mut Trajectory,
+}
+
+impl Candidates for BoundedSearch<'_> {
+    fn tighten(&mut self, k: usize) -> Option<f64> {
+        let (pdist, gdist, odist) = self.tp.weights();
+        let impossible = self.tp.path_map.obstacle_costs();
+        let (cx, cy) = self.tp.bound_ends[k];
+        // Only what the distance searches have already reached: driving them further for a
+        // rollout that may collide early would cost more than it saves.
+        let goal = self.tp.goal_map.goal.and_then(|g| self.costmap.world_to_map(g[0], g[1]));
+        let hops = goal.map_or(0, |(gx, gy)| (cx.abs_diff(gx) + cy.abs_diff(gy)) as u32);
+        let p = self.tp.path_map.settled(cx, cy).unwrap_or(0);
+        let g = self.tp.goal_map.settled(cx, cy).unwrap_or(hops);
+        // The last step is always scored: these distances would make it invalid.
+        (impossible > g && impossible > p)
+            .then(|| pdist * p as f64 + gdist * g as f64 + odist * self.costmap.cost(cx, cy) as f64)
+    }
+
+    fn score(&mut self, k: usize) -> Option<f64> {
+        let (vx, vth) = self.samples[k];
+        let t = self.tp.generate(self.costmap, self.pose, self.vel, vx, vth);
+        (t.cost >= 0.0).then_some(t.cost)
+    }
+
+    fn keep(&mut self) {
+        self.best.clone_from(&self.tp.scratch);
+    }
+}
+
+/// `generateTrajectory`'s step count (at least 1) and time step for a sample.
+#[inline]
+fn rollout_steps(c: &PlannerConfig, vx_samp: f64, vth_samp: f64) -> (i64, f64) {
+    let vmag = vx_samp.abs(); // hypot(vx, 0)
+    // [quirk] the angular term is not multiplied by sim_time.
+    let mut num_steps =
+        ((vmag * c.sim_time / c.sim_granularity).max(vth_samp.abs() / c.angular_sim_granularity) + 0.5) as i64;
+    if num_steps == 0 {
+        num_steps = 1;
+    }
+    (num_steps, c.sim_time / num_steps as f64)
+}
 
 /// One rollout step of the position (`generateTrajectory`'s update).
 #[inline]
@@ -879,7 +1052,7 @@ pub fn prune_plan(pose: [f64; 3], plan: &mut Vec<PlanPose>, global: &mut Vec<Pla
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::costmap::{FREE, pad_footprint};
+    use crate::costmap::{FREE, INSCRIBED, pad_footprint};
 
     fn jackal_footprint() -> Vec<[f64; 2]> {
         pad_footprint(&[[-0.21, -0.165], [-0.21, 0.165], [0.21, 0.165], [0.21, -0.165]], 0.1)
@@ -1015,6 +1188,150 @@ mod tests {
         assert!(compared > 1000, "{compared}");
         // The departure is real but rare: it changes some rollouts, not most.
         assert!(lower_occ + missed > 0 && (lower_occ + missed) * 10 < compared, "{lower_occ} {missed} {compared}");
+    }
+
+    /// Candidates with given cheap bounds, tight bounds and costs (`None`: invalid).
+    struct Synthetic {
+        tight: Vec<Option<f64>>,
+        cost: Vec<Option<f64>>,
+        scored: Vec<usize>,
+        kept: Vec<usize>,
+    }
+
+    impl Candidates for Synthetic {
+        fn tighten(&mut self, k: usize) -> Option<f64> {
+            self.tight[k]
+        }
+        fn score(&mut self, k: usize) -> Option<f64> {
+            self.scored.push(k);
+            self.cost[k]
+        }
+        fn keep(&mut self) {
+            self.kept.push(*self.scored.last().unwrap());
+        }
+    }
+
+    #[test]
+    fn the_bounded_search_finds_the_first_cheapest_candidate_ties_included() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut skipped = 0;
+        for case in 0..2_000 {
+            let n = rng.random_range(0..40);
+            // Few distinct values, so equal costs under different bounds are common.
+            let cost: Vec<Option<f64>> =
+                (0..n).map(|_| rng.random_bool(0.8).then(|| rng.random_range(0..6) as f64 * 0.5)).collect();
+            let tight: Vec<Option<f64>> = cost
+                .iter()
+                .map(|c| match c {
+                    Some(c) => Some(c - rng.random_range(0..=(*c * 2.0) as u32) as f64 * 0.5),
+                    None => rng.random_bool(0.5).then_some(1.0), // invalid: a bound or not
+                })
+                .collect();
+            let cheap: Vec<f64> = tight.iter().map(|t| t.map_or(0.0, |t| t * rng.random_range(0.0..=1.0))).collect();
+            // Scoring all in index order, keeping each strictly cheaper one.
+            let mut expected: Option<(f64, usize)> = None;
+            for (k, c) in cost.iter().enumerate() {
+                if let Some(c) = *c
+                    && expected.is_none_or(|(b, _)| c < b)
+                {
+                    expected = Some((c, k));
+                }
+            }
+            let mut heap: std::collections::BinaryHeap<Candidate> =
+                cheap.iter().enumerate().map(|(k, &b)| Candidate::new(b, k, false)).collect();
+            let mut syn = Synthetic { tight, cost, scored: vec![], kept: vec![] };
+            let found = first_cheapest(&mut syn, &mut heap);
+            assert_eq!(found, expected.map(|(_, k)| k), "case {case}");
+            assert_eq!(syn.kept.last().copied(), found, "case {case}: the kept rollout is the one returned");
+            skipped += n - syn.scored.len();
+        }
+        assert!(skipped > 10_000, "only {skipped} candidates skipped");
+    }
+
+    #[test]
+    fn bounded_scoring_chooses_the_rollout_that_scoring_all_of_them_chooses() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (mut scored_fewer, mut cases) = (0, 0);
+        for case in 0..300 {
+            let mut map = open_costmap();
+            // Clutter of every cost class, denser in some scenes (ties and invalid rollouts too).
+            for _ in 0..rng.random_range(0..120) {
+                let (x, y) = (rng.random_range(40..200), rng.random_range(20..180));
+                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    map.set_cost(
+                        x + dx,
+                        y + dy,
+                        [LETHAL, INSCRIBED, NO_INFORMATION, 180, 60, 1][rng.random_range(0..6)],
+                    );
+                }
+            }
+            let mut cfg = PlannerConfig::default();
+            cfg.max_vel_x = rng.random_range(0.2..2.0);
+            cfg.max_vel_theta = rng.random_range(0.31..std::f64::consts::PI);
+            cfg.min_vel_theta = -cfg.max_vel_theta;
+            cfg.vx_samples = rng.random_range(4..21);
+            cfg.vtheta_samples = rng.random_range(8..41);
+            cfg.occdist_scale = rng.random_range(0.1..1.5);
+            cfg.path_distance_bias = rng.random_range(0.1..2.0);
+            cfg.goal_distance_bias = rng.random_range(0.01..1.0);
+            if case % 10 == 0 {
+                cfg.occdist_scale = 0.0; // exact ties between rollouts of equal distances
+            }
+            if case % 10 == 1 {
+                // Round weights and two cost classes: rollouts of equal cost whose bounds differ
+                // (the obstacle maximum lies before the last point), so the index decides.
+                (cfg.occdist_scale, cfg.path_distance_bias, cfg.goal_distance_bias) = (0.5, 0.5, 0.5);
+                for y in 0..map.size_y() {
+                    for x in 0..map.size_x() {
+                        let v = map.cost(x, y);
+                        if v != FREE && v != LETHAL {
+                            map.set_cost(x, y, 128);
+                        }
+                    }
+                }
+            }
+            let plan: Vec<PlanPose> = {
+                let bend = rng.random_range(-0.3..0.3);
+                (0..=80).map(|i| [i as f64 * 0.05, bend * (i as f64 * 0.05).powi(2), 0.0]).collect()
+            };
+            let pose = [rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2), rng.random_range(-1.0..1.0)];
+            let vel = Vel { x: rng.random_range(0.0..0.6), y: 0.0, th: rng.random_range(-0.8..0.8) };
+            let mut planners: Vec<TrajectoryPlanner> = [false, true]
+                .map(|bound| {
+                    let mut tp = TrajectoryPlanner::new(cfg.clone(), jackal_footprint(), 0.05);
+                    tp.bound_rollouts = bound;
+                    tp.update_plan(&plan);
+                    tp
+                })
+                .into();
+            // A few cycles in a row, so the oscillation and escape state is compared too.
+            for step in 0..3 {
+                let p = [pose[0] + 0.01 * step as f64, pose[1], pose[2]];
+                let [all, bounded] = [0, 1].map(|i| planners[i].find_best_path(&map, p, vel));
+                assert_eq!(
+                    (all.xv, all.thetav, all.cost, &all.points),
+                    (bounded.xv, bounded.thetav, bounded.cost, &bounded.points),
+                    "case {case} step {step}"
+                );
+                let flags = |tp: &TrajectoryPlanner| {
+                    (tp.rotating_left, tp.rotating_right, tp.stuck_left, tp.stuck_right, tp.escaping)
+                };
+                assert_eq!(flags(&planners[0]), flags(&planners[1]), "case {case} step {step}");
+            }
+            cases += 1;
+            // Did bounding actually skip work here? Count the rollouts each scored.
+            let count = |bound: bool| {
+                let mut tp = TrajectoryPlanner::new(cfg.clone(), jackal_footprint(), 0.05);
+                tp.bound_rollouts = bound;
+                tp.update_plan(&plan);
+                tp.find_best_path(&map, pose, vel);
+                tp.generated
+            };
+            scored_fewer += (count(true) < count(false)) as usize;
+        }
+        assert!(scored_fewer * 2 > cases, "bounding skipped rollouts in only {scored_fewer} of {cases} scenes");
     }
 
     #[test]

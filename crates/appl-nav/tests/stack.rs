@@ -45,13 +45,16 @@ fn open_space_parameters_drive_faster_than_the_default_in_open_worlds() {
 
 #[test]
 fn speed_ups_are_exact_the_straightforward_stack_drives_the_same_run() {
-    let w = World::barn(17).unwrap();
-    let params = ParamSet::default_dwa();
-    let (fast, fast_trace) = episode(&w, &params, NavConfig::default(), SimConfig::default(), 3);
-    let reference = NavConfig { reference_mode: true, ..NavConfig::default() };
-    let (slow, slow_trace) = episode(&w, &params, reference, SimConfig::default(), 3);
-    assert_eq!(fast, slow);
-    assert_eq!(fast_trace.samples, slow_trace.samples);
+    // θ1, and θ5 with its 1 121 rollouts a cycle, where bounded scoring skips the most.
+    for (world, params) in [(17, "default"), (42, "theta5")] {
+        let w = World::barn(world).unwrap();
+        let params = ParamSet::parse(params).unwrap();
+        let (fast, fast_trace) = episode(&w, &params, NavConfig::default(), SimConfig::default(), 3);
+        let reference = NavConfig { reference_mode: true, ..NavConfig::default() };
+        let (slow, slow_trace) = episode(&w, &params, reference, SimConfig::default(), 3);
+        assert_eq!(fast, slow, "barn:{world} {}", params.name);
+        assert_eq!(fast_trace.samples, slow_trace.samples, "barn:{world} {}", params.name);
+    }
 }
 
 #[test]

@@ -8,7 +8,8 @@ use serde::Deserialize;
 /// The checked configuration.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct RosConfig {
-    pub node_name: String,
+    /// The node's name; None: the command's own (appl_deploy, appl_teach), see [`RosConfig::node`].
+    pub node_name: Option<String>,
     pub topics: Topics,
     pub services: Services,
     pub planner_names: PlannerNames,
@@ -18,6 +19,32 @@ pub struct RosConfig {
     pub stale_after_s: f64,
     /// How long one Reconfigure call may take, s.
     pub service_timeout_s: f64,
+    /// The teacher's joystick (`appl ros teach`).
+    pub joystick: Joystick,
+}
+
+/// The joystick a person teaches with (`appl ros teach`): a sensor_msgs/Joy topic and which of
+/// its buttons mean what. The defaults are an Xbox pad's layout under joy_node, as the browser
+/// page reads a gamepad: A (button 0) good, B (button 1) bad; Start (button 7) ends the trial.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Joystick {
+    /// sensor_msgs/Joy (the Jackal's teleop joy_node publishes on /bluetooth_teleop/joy).
+    pub topic: String,
+    /// Button index meaning "good job" (explicit mode only; in negative-only mode silence is good).
+    pub good: usize,
+    /// Button index meaning "bad job".
+    pub bad: usize,
+    /// Button index that ends the trial and starts the next.
+    pub next_trial: usize,
+    /// No Joy message for this long pauses teaching (joy_node must publish continuously: set
+    /// its `autorepeat_rate`), s.
+    pub timeout_s: f64,
+}
+
+impl Default for Joystick {
+    fn default() -> Self {
+        Joystick { topic: "/bluetooth_teleop/joy".into(), good: 0, bad: 1, next_trial: 7, timeout_s: 1.5 }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -41,7 +68,7 @@ pub struct Services {
 impl Default for RosConfig {
     fn default() -> Self {
         RosConfig {
-            node_name: "appl_deploy".into(),
+            node_name: None,
             topics: Topics {
                 scan: "/front/scan".into(),
                 plan: "/move_base/TrajectoryPlannerROS/global_plan".into(),
@@ -56,6 +83,7 @@ impl Default for RosConfig {
             decision_period_s: 1.0,
             stale_after_s: 2.0,
             service_timeout_s: 2.0,
+            joystick: Joystick::default(),
         }
     }
 }
@@ -79,6 +107,17 @@ struct Raw {
     decision_period_s: Option<f64>,
     stale_after_s: Option<f64>,
     service_timeout_s: Option<f64>,
+    joystick: Option<RawJoystick>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RawJoystick {
+    topic: Option<String>,
+    good: Option<usize>,
+    bad: Option<usize>,
+    next_trial: Option<usize>,
+    timeout_s: Option<f64>,
 }
 
 #[derive(Deserialize, Default)]
@@ -151,8 +190,28 @@ impl RosConfig {
         let topics = raw.topics.unwrap_or_default();
         let services = raw.services.unwrap_or_default();
         let names = raw.planner_names.unwrap_or_default();
-        let node_name = raw.node_name.unwrap_or(d.node_name);
-        check_param_name("node_name", node_name.clone())?;
+        let node_name = raw.node_name.map(|n| check_param_name("node_name", n)).transpose()?;
+        let joy = raw.joystick.unwrap_or_default();
+        let dj = d.joystick;
+        let joystick = Joystick {
+            topic: check_global_name("joystick.topic", joy.topic.unwrap_or(dj.topic))?,
+            good: joy.good.unwrap_or(dj.good),
+            bad: joy.bad.unwrap_or(dj.bad),
+            next_trial: joy.next_trial.unwrap_or(dj.next_trial),
+            timeout_s: check_seconds("joystick.timeout_s", joy.timeout_s.unwrap_or(dj.timeout_s))?,
+        };
+        for (field, a, b) in [
+            ("joystick.bad", joystick.bad, joystick.good),
+            ("joystick.next_trial", joystick.next_trial, joystick.good),
+            ("joystick.next_trial", joystick.next_trial, joystick.bad),
+        ] {
+            if a == b {
+                return Err(ConfigError::Field {
+                    field,
+                    message: format!("button {a} is already used by another action"),
+                });
+            }
+        }
         Ok(RosConfig {
             node_name,
             topics: Topics {
@@ -190,7 +249,13 @@ impl RosConfig {
                 "service_timeout_s",
                 raw.service_timeout_s.unwrap_or(d.service_timeout_s),
             )?,
+            joystick,
         })
+    }
+
+    /// The node's name: the file's `node_name`, or `default` (the command's).
+    pub fn node<'a>(&'a self, default: &'a str) -> &'a str {
+        self.node_name.as_deref().unwrap_or(default)
     }
 
     /// The namespace of a `.../set_parameters` service: where its server publishes
@@ -231,5 +296,25 @@ mod tests {
         assert!(matches!(e, ConfigError::Toml(ref m) if m.contains("laser")), "{e}");
         let e = RosConfig::from_toml("[planner_names]\ngoal_distance_bias = \"a/b\"\n").unwrap_err();
         assert!(matches!(e, ConfigError::Field { field: "planner_names.goal_distance_bias", .. }), "{e}");
+    }
+
+    #[test]
+    fn the_joystick_defaults_to_an_xbox_pad_on_the_jackals_teleop_topic() {
+        let d = RosConfig::default();
+        assert_eq!((d.joystick.good, d.joystick.bad, d.joystick.next_trial), (0, 1, 7));
+        assert_eq!(d.joystick.topic, "/bluetooth_teleop/joy");
+        assert_eq!(d.node("appl_teach"), "appl_teach");
+        let c =
+            RosConfig::from_toml("node_name = \"t\"\n[joystick]\ntopic = \"/joy\"\nbad = 2\ntimeout_s = 3\n").unwrap();
+        assert_eq!(
+            (c.node("appl_teach"), c.joystick.topic.as_str(), c.joystick.bad, c.joystick.timeout_s),
+            ("t", "/joy", 2, 3.0)
+        );
+        let e = RosConfig::from_toml("[joystick]\nbad = 0\n").unwrap_err();
+        assert!(matches!(e, ConfigError::Field { field: "joystick.bad", .. }), "{e}");
+        let e = RosConfig::from_toml("[joystick]\ntimeout_s = 0\n").unwrap_err();
+        assert!(matches!(e, ConfigError::Field { field: "joystick.timeout_s", .. }), "{e}");
+        let e = RosConfig::from_toml("[joystick]\nbad = -1\n").unwrap_err();
+        assert!(matches!(e, ConfigError::Toml(_)), "{e}");
     }
 }

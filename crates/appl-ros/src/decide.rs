@@ -5,8 +5,9 @@
 use crate::observe::{self, ObserveError, OdomInput, PlanInput};
 use crate::scan::{self, ScanError, ScanInput};
 use appl_learn::policy::Deployed;
+use appl_nav::navigator::NavObservation;
 use appl_nav::params::{ParamError, ParamSet};
-use appl_sim::LaserConfig;
+use appl_sim::{LaserConfig, Twist};
 use appl_world::seed::StreamRng;
 
 /// The latest message of each topic and how old it is (s, by the receiver's clock).
@@ -88,26 +89,50 @@ impl Decider {
 
     /// One decision. On success θ becomes the last good one.
     pub fn decide(&mut self, inputs: &Inputs) -> Result<ParamSet, DecideError> {
-        let fresh = |topic: &'static str, age_s: f64| {
-            if age_s > self.stale_after_s {
-                Err(DecideError::Stale { topic, age_s, limit_s: self.stale_after_s })
-            } else {
-                Ok(())
-            }
-        };
-        let (scan_msg, age) = inputs.scan.as_ref().ok_or(DecideError::Missing("scan"))?;
-        fresh("scan", *age)?;
-        let (plan, age) = inputs.plan.as_ref().ok_or(DecideError::Missing("plan"))?;
-        fresh("plan", *age)?;
-        let (odom, age) = inputs.odom.as_ref().ok_or(DecideError::Missing("odometry"))?;
-        fresh("odometry", *age)?;
-        let ranges = scan::resample(scan_msg, &self.target)?;
-        let g = observe::local_goal_direction(plan, odom)?;
-        let (_, velocity) = observe::odom_state(odom)?;
-        let obs = observe::nav_observation(&ranges, g, velocity, inputs.time);
-        let theta = self.deployed.decide(&obs, &mut self.rng).map_err(|e| DecideError::Policy(e.to_string()))?;
+        let observed = observe(inputs, &self.target, self.stale_after_s)?;
+        let theta =
+            self.deployed.decide(&observed.nav(), &mut self.rng).map_err(|e| DecideError::Policy(e.to_string()))?;
         theta.validate()?;
         self.last_good = theta.clone();
         Ok(theta)
     }
+}
+
+/// What the robot's inputs say now, as the simulator would have observed it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Observed {
+    /// The scan resampled onto the model's beams.
+    pub ranges: Vec<f32>,
+    /// Local goal direction g, rad.
+    pub g: f64,
+    /// Odometry pose (x, y, yaw) in the plan's frame.
+    pub pose: [f64; 3],
+    pub velocity: Twist,
+    /// Seconds since the node started.
+    pub time: f64,
+}
+
+impl Observed {
+    /// The observation a model decides from.
+    pub fn nav(&self) -> NavObservation<'_> {
+        observe::nav_observation(&self.ranges, self.g, self.velocity, self.time)
+    }
+}
+
+/// The latest scan, plan and odometry checked (present, fresh, well-formed) and turned into
+/// an observation on the beams `target`; the first thing wrong is the error.
+pub fn observe(inputs: &Inputs, target: &[f64], stale_after_s: f64) -> Result<Observed, DecideError> {
+    let fresh = |topic: &'static str, age_s: f64| {
+        if age_s > stale_after_s { Err(DecideError::Stale { topic, age_s, limit_s: stale_after_s }) } else { Ok(()) }
+    };
+    let (scan_msg, age) = inputs.scan.as_ref().ok_or(DecideError::Missing("scan"))?;
+    fresh("scan", *age)?;
+    let (plan, age) = inputs.plan.as_ref().ok_or(DecideError::Missing("plan"))?;
+    fresh("plan", *age)?;
+    let (odom, age) = inputs.odom.as_ref().ok_or(DecideError::Missing("odometry"))?;
+    fresh("odometry", *age)?;
+    let ranges = scan::resample(scan_msg, target)?;
+    let g = observe::local_goal_direction(plan, odom)?;
+    let (pose, velocity) = observe::odom_state(odom)?;
+    Ok(Observed { ranges, g, pose, velocity, time: inputs.time })
 }

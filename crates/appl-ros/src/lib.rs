@@ -4,7 +4,9 @@
 //! the simulator's 720 beams over 270° ([`scan`]), the local goal direction from a plan and an
 //! odometry pose ([`observe`]), the 1 Hz decision with any APPLE, APPLI or APPLR model
 //! ([`decide`]), the θ → dynamic_reconfigure mapping and the servers' semantics
-//! ([`reconfigure`]), and the topic and service names ([`config`]). The ROS 1 transport
+//! ([`reconfigure`]), the topic and service names ([`config`]), and teaching on the robot with
+//! a joystick: the feedback windows, the joystick-silence pause and the Joy button mapping
+//! ([`teach`]). The ROS 1 transport
 //! (roslibrust's native client and the generated message types) is behind the `ros` feature,
 //! so that another transport (ROS 2 / Nav2) can reuse the core.
 
@@ -19,3 +21,4 @@ pub mod reconfigure;
 #[cfg(feature = "ros")]
 pub mod ros1;
 pub mod scan;
+pub mod teach;

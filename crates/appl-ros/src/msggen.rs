@@ -17,6 +17,7 @@ pub const INTERFACES: &[(&str, &str, &str)] = &[
     ("geometry_msgs", "msg", "Twist"),
     ("geometry_msgs", "msg", "TwistWithCovariance"),
     ("sensor_msgs", "msg", "LaserScan"),
+    ("sensor_msgs", "msg", "Joy"),
     ("nav_msgs", "msg", "Path"),
     ("nav_msgs", "msg", "Odometry"),
     ("dynamic_reconfigure", "msg", "BoolParameter"),

@@ -1405,6 +1405,52 @@ pub mod sensor_msgs {
     )]
     #[serde(crate = "::roslibrust::codegen::serde")]
     #[serde(deny_unknown_fields)]
+    pub struct Joy {
+        pub r#header: std_msgs::Header,
+        pub r#axes: ::std::vec::Vec<f32>,
+        pub r#buttons: ::std::vec::Vec<i32>,
+    }
+    ::roslibrust::impl_ros_message_type!(
+        Joy,
+        "sensor_msgs/Joy",
+        "5a9ea5f83505693b71e785041e67a8bb",
+        r####"# Reports the state of a joysticks axes and buttons.
+Header header           # timestamp in the header is the time the data is received from the joystick
+float32[] axes          # the axes measurements from a joystick
+int32[] buttons         # the buttons measurements from a joystick
+================================================================================
+MSG: std_msgs/Header
+# Standard metadata for higher-level stamped data types.
+# This is generally used to communicate timestamped data 
+# in a particular coordinate frame.
+# 
+# sequence ID: consecutively increasing ID 
+uint32 seq
+#Two-integer timestamp that is expressed as:
+# * stamp.sec: seconds (stamp_secs) since epoch (in Python the variable is called 'secs')
+# * stamp.nsec: nanoseconds since stamp_secs (in Python the variable is called 'nsecs')
+# time-handling sugar is provided by the client library
+time stamp
+#Frame this data is associated with
+string frame_id"####,
+        "sensor_msgs::msg::dds_::Joy_",
+        &[
+            0x38, 0x02, 0x3f, 0xfa, 0xd2, 0x7a, 0xce, 0xbd, 0xfd, 0xe4, 0xd5, 0xc0, 0xc6, 0xc0, 0x76, 0xbc, 0xe6, 0x5f,
+            0xf6, 0x6f, 0x97, 0xb2, 0xfc, 0xa3, 0xdf, 0x33, 0x7a, 0x5f, 0x1e, 0xc6, 0x3b, 0x8a,
+        ],
+    );
+    #[allow(non_snake_case)]
+    #[allow(dead_code)]
+    #[derive(
+        :: roslibrust :: codegen :: Deserialize,
+        :: roslibrust :: codegen :: Serialize,
+        :: roslibrust :: codegen :: SmartDefault,
+        Debug,
+        Clone,
+        PartialEq,
+    )]
+    #[serde(crate = "::roslibrust::codegen::serde")]
+    #[serde(deny_unknown_fields)]
     pub struct LaserScan {
         pub r#header: std_msgs::Header,
         pub r#angle_min: f32,
@@ -1625,6 +1671,7 @@ pub static MESSAGE_REGISTRY: ::roslibrust::MessageRegistry = ::roslibrust::Messa
     geometry_msgs::Vector3::DESCRIPTION,
     nav_msgs::Odometry::DESCRIPTION,
     nav_msgs::Path::DESCRIPTION,
+    sensor_msgs::Joy::DESCRIPTION,
     sensor_msgs::LaserScan::DESCRIPTION,
     service_msgs::ServiceEventInfo::DESCRIPTION,
     std_msgs::Header::DESCRIPTION,

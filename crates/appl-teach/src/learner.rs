@@ -255,3 +255,71 @@ impl Learn for BackgroundLearner {
         answer.recv().map_err(|_| "the learner thread has stopped".to_string())?
     }
 }
+
+/// The learner's settings for teaching, in the browser or on a robot: the paper's networks with
+/// two feedback levels (bad, good), and a dataset of hundreds rather than millions, so more
+/// updates per label and a short warm-up.
+pub fn teach_hyper(method: appl_learn::policy::Method) -> Hyper {
+    Hyper {
+        batch_size: 32,
+        updates_per_sample: 16.0,
+        warmup_samples: 8,
+        dataset_capacity: 100_000,
+        ..Hyper::paper(method, appl_learn::feedback::Levels::Discrete(2))
+    }
+}
+
+/// Why a session's learner could not be restored.
+#[derive(Debug, thiserror::Error)]
+pub enum RestoreError {
+    #[error("{}: {source}", .path.display())]
+    Checkpoint { path: PathBuf, source: checkpoint::CheckpointError },
+    #[error("{} is not an APPLE model", .0.display())]
+    NotApple(PathBuf),
+    #[error("{}: its method or library differs from the session log's", .0.display())]
+    Mismatch(PathBuf),
+    #[error("cannot build the learner: {0}")]
+    Build(String),
+}
+
+/// The background learner of a session being resumed from `dir`: its checkpoint (`model.json`)
+/// with the log's `samples` preloaded, or a fresh learner that learns them again where there is
+/// no checkpoint yet (stopped before the first save) or it was cut short while saving (weights
+/// written, card not). The second value says why, in the latter case.
+pub fn restore(
+    dir: &Path,
+    header: &crate::log::Header,
+    samples: Vec<Sample>,
+    hyper: Hyper,
+) -> Result<(BackgroundLearner, Option<String>), RestoreError> {
+    let card_file = dir.join("model.json");
+    let (loaded, note) = match checkpoint::load(&card_file) {
+        Ok(loaded) => (Some(loaded), None),
+        Err(e @ checkpoint::CheckpointError::Weights { .. }) if card_file.exists() => (
+            None,
+            Some(format!(
+                "{e}; the checkpoint was cut short (a crash while saving), so the model is learned again from the log's {} samples",
+                samples.len()
+            )),
+        ),
+        Err(_) if !card_file.exists() => (None, None),
+        Err(source) => return Err(RestoreError::Checkpoint { path: card_file, source }),
+    };
+    let learner = if let Some(loaded) = loaded {
+        let checkpoint::Model::Apple(l) = loaded.model else { return Err(RestoreError::NotApple(card_file)) };
+        if loaded.card.method != header.method || loaded.card.library != header.library {
+            return Err(RestoreError::Mismatch(card_file));
+        }
+        let mut b = BackgroundLearner::new(l, hyper, header.seed);
+        b.preload(samples);
+        b
+    } else {
+        let fresh = hyper.learner(header.library.len(), header.seed).map_err(|e| RestoreError::Build(e.to_string()))?;
+        let mut b = BackgroundLearner::new(fresh, hyper, header.seed);
+        for s in samples {
+            b.push(s);
+        }
+        b
+    };
+    Ok((learner, note))
+}

@@ -7,6 +7,8 @@
 //! - [`learner`]: online learning on a background thread (or inline);
 //! - [`protocol`]: the page ↔ server messages and their checks;
 //! - [`log`]: the append-only session log and its recovery for `--resume`;
+//! - [`windows`]: the half-second feedback windows, their labels and the θ picks, free of the
+//!   simulator so that the robot session (`appl ros teach`) shares them;
 //! - [`server`]: axum + WebSocket, the real-time clock, the teacher lock, attention pauses.
 
 pub mod learner;
@@ -14,3 +16,4 @@ pub mod log;
 pub mod protocol;
 pub mod server;
 pub mod session;
+pub mod windows;

@@ -15,10 +15,11 @@
 
 use crate::learner::{Learn, LearnerStatus};
 use crate::protocol::{Judgement, Mode, Source};
-use appl_learn::dataset::{Action, Sample};
+use crate::windows::{Pick, Windows, pick};
+use appl_learn::dataset::Action;
 use appl_learn::feedback::FeedbackScale;
-use appl_learn::observation::{CompactObservation, Normalization, OBS_DIM};
-use appl_learn::policy::{Explore, Method, Policy, box_from_theta};
+use appl_learn::observation::{Normalization, OBS_DIM};
+use appl_learn::policy::{Method, Policy, box_from_theta};
 use appl_learn::record::LoggedSample;
 use appl_nav::move_base::NavConfig;
 use appl_nav::navigator::{Drive, Navigator, PARAM_PERIOD_TICKS, Planner};
@@ -26,10 +27,8 @@ use appl_nav::params::{DIM, ParamSet};
 use appl_sim::{EpisodeRecord, Sim, SimConfig};
 use appl_world::World;
 use appl_world::seed::{derive, label, stream};
-use rand::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
-use std::collections::VecDeque;
 
 /// Controller periods per feedback window: 0.5 s at 20 Hz.
 pub const WINDOW_TICKS: u64 = 10;
@@ -152,24 +151,6 @@ pub enum Event {
     State,
 }
 
-struct Window {
-    index: u64,
-    trial: u64,
-    start_tick: u64,
-    /// Exclusive; grows while the window is open.
-    end_tick: u64,
-    closed: bool,
-    void: bool,
-    time: f64,
-    obs: CompactObservation,
-    features: Vec<f32>,
-    set: Option<usize>,
-    set_name: String,
-    action: Action,
-    exploring: bool,
-    presses: Vec<Judgement>,
-}
-
 /// The most recent bad label, kept to show what the model now thinks of that moment.
 #[derive(Clone)]
 struct LastLabel {
@@ -179,15 +160,6 @@ struct LastLabel {
     set_name: String,
     value: Judgement,
     predicted_then: f32,
-}
-
-/// The θ in force and why.
-#[derive(Clone)]
-struct Current {
-    theta: ParamSet,
-    set: Option<usize>,
-    action: Action,
-    exploring: bool,
 }
 
 /// A teaching session.
@@ -205,9 +177,8 @@ pub struct TeachSession {
     tick: u64,
     trial: u64,
     drive_ticks: u64,
-    current: Current,
-    windows: VecDeque<Window>,
-    next_window: u64,
+    current: Pick,
+    windows: Windows,
     trials: Vec<TrialResult>,
     deploys: Vec<DeployResult>,
     deploy_learned: Option<Outcome>,
@@ -239,7 +210,7 @@ impl TeachSession {
         let sim = Sim::new(cfg.sim.clone()).map_err(|e| e.to_string())?;
         let nav = Navigator::new(cfg.nav.clone(), &cfg.library[0], &cfg.sim.laser).map_err(|e| e.to_string())?;
         let rng = stream(cfg.seed, &[label("teach-explore"), resume.trials.len() as u64]);
-        let current = Current { theta: cfg.library[0].clone(), set: Some(0), action: Action::Set(0), exploring: false };
+        let current = Pick::first(&cfg.library);
         Ok(TeachSession {
             sim,
             nav,
@@ -253,8 +224,7 @@ impl TeachSession {
             trial: resume.trials.iter().map(|t| t.trial).max().unwrap_or(0),
             drive_ticks: 0,
             current,
-            windows: VecDeque::new(),
-            next_window: resume.next_window,
+            windows: Windows::new(resume.next_window),
             trials: resume.trials,
             deploys: resume.deploys,
             deploy_learned: None,
@@ -344,8 +314,8 @@ impl TeachSession {
         }
         self.running = false;
         self.pause_reason = Some(reason.to_string());
-        if voids && let Some(w) = self.windows.back_mut().filter(|w| !w.closed) {
-            w.void = true;
+        if voids {
+            self.windows.void_open();
         }
         vec![Event::State]
     }
@@ -383,11 +353,7 @@ impl TeachSession {
         }
         // A frame's tick counts the controller periods simulated: the page showing tick T shows
         // the moment period T − 1 ended, which belongs to the window with start < T ≤ end.
-        let Some(w) = self.windows.iter_mut().find(|w| w.start_tick < tick && tick <= w.end_tick) else {
-            return Err(format!("tick {tick} is too late: its half-second has already been labelled"));
-        };
-        w.presses.push(value);
-        Ok(Ack { tick, window: w.index, value, counted: !w.void })
+        self.windows.press(tick, value)
     }
 
     /// One controller period (50 ms of simulated time), if running.
@@ -409,12 +375,7 @@ impl TeachSession {
         let done = drive.run_ticks(&mut self.sim, &mut self.nav, 1);
         self.tick += 1;
         self.drive_ticks += 1;
-        if let Some(w) = self.windows.back_mut().filter(|w| !w.closed) {
-            w.end_tick = self.tick;
-            if self.drive_ticks.is_multiple_of(WINDOW_TICKS) {
-                w.closed = true;
-            }
-        }
+        self.windows.extend(self.tick, self.drive_ticks.is_multiple_of(WINDOW_TICKS));
         self.commit_windows(done, &mut events);
         if done {
             self.end_drive(false, &mut events);
@@ -576,7 +537,7 @@ impl TeachSession {
     fn choose_theta(&mut self) {
         let Some(x) = self.features() else { return };
         let current = match self.activity {
-            Activity::DeployDefault => Current {
+            Activity::DeployDefault => Pick {
                 theta: ParamSet::default_dwa(),
                 set: None,
                 action: Action::Theta(clipped_box(&ParamSet::default_dwa())),
@@ -585,23 +546,7 @@ impl TeachSession {
             _ => {
                 let policy = self.learner.policy();
                 let teaching = self.activity == Activity::Teaching;
-                // Both draws happen every period, so the exploration stream is the same
-                // whatever the network says.
-                let explore = self.rng.random::<f64>() < self.cfg.explore_rate && teaching;
-                let random_set = self.rng.random_range(0..self.cfg.library.len());
-                let random_box: [f32; DIM] = std::array::from_fn(|_| self.rng.random_range(-1.0f32..=1.0));
-                let mode = if teaching { Explore::Train { epsilon: 0.0 } } else { Explore::None };
-                let action = match (&policy, explore) {
-                    (Policy::Discrete(_), true) => Action::Set(random_set as u16),
-                    (_, true) => Action::Theta(random_box),
-                    (p, false) => p.act(&x, mode, &mut self.rng).unwrap_or(Action::Set(0)),
-                };
-                let (theta, action) = policy.apply(action, &self.cfg.library);
-                let set = match action {
-                    Action::Set(k) => Some(k as usize),
-                    Action::Theta(_) => None,
-                };
-                Current { theta, set, action, exploring: explore }
+                pick(&policy, &x, &self.cfg.library, self.cfg.explore_rate, teaching, &mut self.rng)
             }
         };
         if self.nav.set_params(&current.theta).is_ok() {
@@ -614,85 +559,33 @@ impl TeachSession {
         let o = d.observation(&self.nav);
         let obs = self.cfg.normalization.compact(o.ranges, o.local_goal_direction);
         let features = self.cfg.normalization.features(&obs);
-        self.windows.push_back(Window {
-            index: self.next_window,
-            trial: self.trial,
-            start_tick: self.tick,
-            end_tick: self.tick,
-            closed: false,
-            void: false,
-            time: o.time,
-            obs,
-            features,
-            set: self.current.set,
-            set_name: self.current.theta.name.clone(),
-            action: self.current.action,
-            exploring: self.current.exploring,
-            presses: Vec::new(),
-        });
-        self.next_window += 1;
+        self.windows.open(self.trial, self.tick, o.time, obs, features, &self.current);
     }
 
     /// Labels the windows whose grace has passed (all of them when `all`).
     fn commit_windows(&mut self, all: bool, events: &mut Vec<Event>) {
-        while let Some(w) = self.windows.front() {
-            let due = w.closed && self.tick >= w.end_tick + self.grace_ticks;
-            if !(due || all) {
-                break;
-            }
-            let w = self.windows.pop_front().expect("a window");
-            if w.end_tick == w.start_tick {
-                continue;
-            }
-            let value = if w.void {
-                None
-            } else {
-                match self.cfg.mode {
-                    Mode::NegativeOnly => {
-                        Some(if w.presses.contains(&Judgement::Bad) { Judgement::Bad } else { Judgement::Good })
-                    }
-                    Mode::Explicit => w.presses.last().copied(),
+        for w in self.windows.due(self.tick, self.grace_ticks, all) {
+            let (features, action, set_name, index) = (w.features.clone(), w.action, w.set_name.clone(), w.index);
+            let l = crate::windows::label(w, self.cfg.mode, &self.cfg.scale, &self.cfg.world.name);
+            match l.value {
+                Some(Judgement::Good) => {
+                    self.totals.0 += 1;
+                    self.trial_counts.0 += 1;
                 }
-            };
-            let level = value.map(|v| if v == Judgement::Good { 1u16 } else { 0 });
-            let feedback = level.map(|l| self.cfg.scale.level_value(l as usize, 2));
-            if let (Some(v), Some(l), Some(e)) = (value, level, feedback) {
-                match v {
-                    Judgement::Good => {
-                        self.totals.0 += 1;
-                        self.trial_counts.0 += 1;
-                    }
-                    Judgement::Bad => {
-                        self.totals.1 += 1;
-                        self.trial_counts.1 += 1;
-                        let then = self.predict(&self.learner.policy(), &w.features, w.action);
-                        self.last_label = Some(LastLabel {
-                            window: w.index,
-                            features: w.features.clone(),
-                            action: w.action,
-                            set_name: w.set_name.clone(),
-                            value: v,
-                            predicted_then: then,
-                        });
-                    }
+                Some(v @ Judgement::Bad) => {
+                    self.totals.1 += 1;
+                    self.trial_counts.1 += 1;
+                    let then = self.predict(&self.learner.policy(), &features, action);
+                    self.last_label =
+                        Some(LastLabel { window: index, features, action, set_name, value: v, predicted_then: then });
                 }
-                self.learner.push(Sample { obs: w.obs.clone(), action: w.action, value: e, level: l });
+                None => {}
             }
-            let sample = Sample { obs: w.obs, action: w.action, value: feedback.unwrap_or(0.0), level: 0 };
-            let mut logged = LoggedSample::new(w.trial, w.time, &self.cfg.world.name, &sample);
-            logged.feedback = feedback;
-            events.push(Event::Label(LabelMade {
-                window: w.index,
-                trial: w.trial,
-                tick_start: w.start_tick,
-                tick_end: w.end_tick,
-                set: w.set,
-                set_name: w.set_name,
-                value,
-                presses: w.presses.len(),
-                exploring: w.exploring,
-            }));
-            events.push(Event::Sample(Box::new(logged)));
+            if let Some(sample) = l.sample {
+                self.learner.push(sample);
+            }
+            events.push(Event::Label(l.made));
+            events.push(Event::Sample(Box::new(l.logged)));
         }
     }
 

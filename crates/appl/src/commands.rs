@@ -493,6 +493,20 @@ pub fn render(args: &RenderArgs) -> Result<()> {
     Ok(())
 }
 
+/// A session continues (or is trained from) in the physics it was driven with.
+pub fn same_session_physics(header: &appl_teach::log::Header, physics: PhysicsArg, dir: &Path) -> Result<()> {
+    let physics = appl_sim::Physics::from(physics);
+    if header.physics != physics {
+        bail!(
+            "{}: the session was driven with --physics {}, this run would use --physics {physics}; pass --physics {}",
+            dir.display(),
+            header.physics,
+            header.physics
+        );
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,11 +1,11 @@
 //! `appl teach`: a person teaches the planner live in the browser (crates/appl-teach).
 
 use anyhow::{Context, Result, bail};
-use appl_learn::checkpoint::{self, MethodHyper, Model, ModelCard, current_ranges};
+use appl_learn::checkpoint::{MethodHyper, ModelCard, current_ranges};
 use appl_learn::feedback::Levels;
 use appl_learn::policy::Method;
 use appl_learn::train::{Hyper, Progress};
-use appl_teach::learner::{BackgroundLearner, Learn};
+use appl_teach::learner::{BackgroundLearner, Learn, teach_hyper};
 use appl_teach::log::{self, Header, LOG_VERSION, SessionLog};
 use appl_teach::protocol::Mode;
 use appl_teach::server::{self, ServeOptions};
@@ -53,33 +53,6 @@ pub struct TeachArgs {
     pub learner: crate::commands::LearnerFiles,
     #[command(flatten)]
     pub stack: crate::commands::StackArgs,
-}
-
-/// The learner's settings for teaching: the paper's networks with two feedback levels (bad,
-/// good), and a dataset of hundreds rather than millions, so more updates per label and a
-/// short warm-up.
-pub fn teach_hyper(method: Method) -> Hyper {
-    Hyper {
-        batch_size: 32,
-        updates_per_sample: 16.0,
-        warmup_samples: 8,
-        dataset_capacity: 100_000,
-        ..Hyper::paper(method, Levels::Discrete(2))
-    }
-}
-
-/// A session continues (or is trained from) in the physics it was driven with.
-pub fn same_session_physics(header: &Header, physics: crate::commands::PhysicsArg, dir: &Path) -> Result<()> {
-    let physics = appl_sim::Physics::from(physics);
-    if header.physics != physics {
-        bail!(
-            "{}: the session was driven with --physics {}, this run would use --physics {physics}; pass --physics {}",
-            dir.display(),
-            header.physics,
-            header.physics
-        );
-    }
-    Ok(())
 }
 
 pub fn teach(args: &TeachArgs) -> Result<()> {
@@ -208,42 +181,30 @@ fn resume_session(args: &TeachArgs, dir: &Path) -> Result<Prepared> {
         );
     }
     let mut header = recovered.header;
-    same_session_physics(&header, args.stack.physics, dir)?;
+    // Before anything is written to the log: a session this command cannot continue is refused
+    // as it was found.
+    if header.world == appl_teach::windows::ROBOT_WORLD {
+        bail!(
+            "--resume {}: this session was taught on a robot (`appl ros teach`); continue it with `appl ros teach --resume {}`",
+            dir.display(),
+            dir.display()
+        );
+    }
+    header
+        .world
+        .parse::<appl_world::spec::WorldSpec>()?
+        .load()
+        .with_context(|| format!("--resume {}", dir.display()))?;
+    crate::commands::same_session_physics(&header, args.stack.physics, dir)?;
     if let Some(m) = &args.mode {
         header.mode = m.parse().map_err(anyhow::Error::msg).context("--mode")?;
     }
-    let hyper = teach_hyper(header.method);
-    let card_file = dir.join("model.json");
-    // Saving writes the weights, then the card: a kill between the two leaves the new weights
-    // beside the old card. The log holds every sample, so the learner is rebuilt from it then.
-    let loaded = match checkpoint::load(&card_file) {
-        Ok(loaded) => Some(loaded),
-        Err(e @ checkpoint::CheckpointError::Weights { .. }) if card_file.exists() => {
-            eprintln!(
-                "note: {e}; the checkpoint was cut short (a crash while saving), so the model is learned again from the log's {} samples",
-                recovered.samples.len()
-            );
-            None
-        }
-        Err(_) if !card_file.exists() => None,
-        Err(e) => return Err(anyhow::Error::new(e).context(format!("--resume {}", dir.display()))),
-    };
-    let learner: Box<dyn Learn> = if let Some(loaded) = loaded {
-        let Model::Apple(l) = loaded.model else { bail!("{} is not an APPLE model", card_file.display()) };
-        if loaded.card.method != header.method || loaded.card.library != header.library {
-            bail!("{}: its method or library differs from the session log's", card_file.display());
-        }
-        let mut b = BackgroundLearner::new(l, hyper, header.seed);
-        b.preload(recovered.samples);
-        Box::new(b)
-    } else {
-        // No checkpoint yet (stopped before the first trial ended): learn the log's samples anew.
-        let mut b = BackgroundLearner::new(hyper.learner(header.library.len(), header.seed)?, hyper, header.seed);
-        for s in recovered.samples {
-            b.push(s);
-        }
-        Box::new(b)
-    };
+    let (learner, note) = appl_teach::learner::restore(dir, &header, recovered.samples, teach_hyper(header.method))
+        .with_context(|| format!("--resume {}", dir.display()))?;
+    if let Some(note) = note {
+        eprintln!("note: {note}");
+    }
+    let learner: Box<dyn Learn> = Box::new(learner);
     let mut log = SessionLog::reopen(dir)?;
     log.append(
         &serde_json::json!({"kind": "event", "what": "resume", "tick": recovered.resume.tick, "mode": header.mode}),

@@ -672,8 +672,8 @@ fn train_from_session(args: &TrainArgs, dir: &Path) -> Result<()> {
     let first = text.lines().next().unwrap_or("");
     let header: appl_teach::log::Header = serde_json::from_str(first)
         .with_context(|| format!("{}: line 1 is not a session header", log_file.display()))?;
-    crate::teach::same_session_physics(&header, args.stack.physics, dir)?;
-    let mut hyper = crate::teach::teach_hyper(header.method);
+    crate::commands::same_session_physics(&header, args.stack.physics, dir)?;
+    let mut hyper = appl_teach::learner::teach_hyper(header.method);
     hyper.scale = header.scale;
     if let Some(p) = &args.learner.hyper {
         hyper = load_hyper(hyper, p, Hyper::validate)?;

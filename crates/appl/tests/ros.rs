@@ -6,7 +6,12 @@
 //! - the stock Python `dynamic_reconfigure.client.Client` reconfigures the sim and reads the
 //!   values back (clamped as ROS clamps, integers truncated, unknown names refused);
 //! - a rospy script's NaN scan, wrong-size scan and empty plan each give deploy one log line,
-//!   θ stays as it was, and nothing panics.
+//!   θ stays as it was, and nothing panics;
+//! - `appl ros teach` against the sim with a scripted rospy joystick: B presses become bad
+//!   labels, silence good ones, the session log has the browser session's kinds of line, the
+//!   joystick falling silent pauses it (one log entry, no θ change, no labels), messages with
+//!   too few buttons get one line, and the session's model deploys with `appl run --policy`,
+//!   trains with `appl train --from-session` and resumes with `appl ros teach --resume`.
 //!
 //! Needs Debian's ros-core, python3-rospy, python3-dynamic-reconfigure and the message packages,
 //! and the binary built with `--features ros`. Without ROS it says why and passes — except under
@@ -445,5 +450,165 @@ fn bad_input_gets_one_log_line_keeps_theta_and_panics_nothing() {
         );
         assert!(lines[recovered..].iter().any(|l| l.contains(" applied θ ")), "no θ after recovering\n{all}");
         assert!(!all.contains("panicked"), "{all}");
+    });
+}
+
+/// A teacher's joystick, as joy_node publishes it (20 Hz, an Xbox pad's 11 buttons): B pressed
+/// for 0.2 s four times, then messages with too few buttons for 1 s and silence for 3 s (the
+/// joystick gone), then idle messages again.
+const JOY: &str = r#"
+import time
+import rospy
+from sensor_msgs.msg import Joy
+rospy.init_node("appl_test_joy", anonymous=True)
+pub = rospy.Publisher("/bluetooth_teleop/joy", Joy, queue_size=10)
+deadline = time.time() + 30
+while pub.get_num_connections() == 0 and time.time() < deadline:
+    time.sleep(0.1)
+def send(buttons):
+    m = Joy()
+    m.header.stamp = rospy.Time.now()
+    m.axes = [0.0] * 8
+    m.buttons = buttons
+    pub.publish(m)
+def phase(name, seconds, buttons_at):
+    print("PHASE " + name, flush=True)
+    start = time.time()
+    while time.time() - start < seconds and not rospy.is_shutdown():
+        b = buttons_at(time.time() - start)
+        if b is not None:
+            send(b)
+        time.sleep(0.05)
+idle = [0] * 11
+bad = list(idle); bad[1] = 1
+phase("talking", 12.0, lambda t: bad if any(p <= t < p + 0.2 for p in (2.0, 5.0, 8.0, 10.0)) else idle)
+phase("short", 1.0, lambda t: [0, 0])
+phase("silent", 3.0, lambda t: None)
+phase("back", 4.0, lambda t: idle)
+print("DONE", flush=True)
+"#;
+
+fn log_lines(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("session.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn teach_on_the_robot_labels_joystick_presses_pauses_when_it_falls_silent_and_makes_a_model_that_deploys() {
+    with_ros(|master| {
+        let _sim = sim(master, &["--linger"]);
+        let session = master.dir.join("robot-session");
+        let mut teach = master.spawn(appl(), &["ros", "teach", "--out", session.to_str().unwrap(), "--seed", "4"]);
+        teach.name = "appl ros teach".into();
+        teach.wait_for("teach's ready line", Duration::from_secs(60), |l| l.starts_with("ready:"));
+        let mut joy = master.spawn(python3(), &["-c", JOY]);
+        joy.name = "rospy Joy publisher".into();
+        joy.wait_for("the script's end", Duration::from_secs(90), |l| l == "DONE");
+        // Stopped well before the joystick's silence would pause it again.
+        std::thread::sleep(Duration::from_millis(300));
+        assert!(teach.alive(), "teach exited\n{}", teach.text());
+        // Ctrl-C: the trial is labelled and logged, the model saved.
+        let _ = Command::new("kill").args(["-INT", &teach.child.id().to_string()]).status();
+        teach.wait_for("teach's last line", Duration::from_secs(60), |l| l.contains(" stopped: "));
+        let status = teach.child.wait().unwrap();
+        let out = teach.lines();
+        let all = format!("{}\n{}", teach.text(), joy.text());
+        assert!(status.success(), "{status}\n{all}");
+        let count = |needle: &str| out.iter().filter(|l| l.contains(needle)).count();
+        assert_eq!(count(" paused: the joystick stopped publishing"), 1, "{all}");
+        assert_eq!(count("has 2 buttons"), 1, "the short Joy messages: one line\n{all}");
+        assert!(count(" bad press for window ") >= 3, "{all}");
+        // No θ change while paused.
+        let paused = out.iter().position(|l| l.contains(" paused: ")).unwrap();
+        let back = paused + out[paused..].iter().position(|l| l.contains(" teaching: ")).expect("teaching went on");
+        assert!(!out[paused..back].iter().any(|l| l.contains(" applied θ ")), "θ changed while paused\n{all}");
+        assert!(out[back..].iter().any(|l| l.contains(" applied θ ")), "no θ after the pause\n{all}");
+        assert!(!all.contains("panicked"), "{all}");
+
+        // The log: the browser session's kinds of line, with the same fields.
+        let lines = log_lines(&session);
+        let kind = |v: &serde_json::Value| v["kind"].as_str().unwrap().to_string();
+        let kinds: std::collections::BTreeSet<String> = lines.iter().map(kind).collect();
+        let expected: std::collections::BTreeSet<String> =
+            ["session", "feedback", "label", "sample", "trial", "event"].map(String::from).into();
+        assert_eq!(kinds, expected, "{all}");
+        let of = |k: &str| lines.iter().filter(|v| kind(v) == k).cloned().collect::<Vec<_>>();
+        let keys = |v: &serde_json::Value| {
+            let mut k = v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
+            k.sort();
+            k
+        };
+        let labels = of("label");
+        assert_eq!(
+            keys(&labels[0]),
+            ["exploring", "kind", "presses", "set", "set_name", "tick_end", "tick_start", "trial", "value", "window"],
+        );
+        assert_eq!(
+            keys(&of("feedback")[0]),
+            ["counted", "kind", "seq", "source", "tick", "trial", "value", "wall_s", "window"]
+        );
+        assert_eq!(of("sample").len(), labels.len());
+        let value = |v: &serde_json::Value| v["value"].as_str().map(String::from);
+        let bad = labels.iter().filter(|l| value(l).as_deref() == Some("bad")).count();
+        let good = labels.iter().filter(|l| value(l).as_deref() == Some("good")).count();
+        assert!(bad >= 3 && good >= 20, "{bad} bad, {good} good labels\n{all}");
+        let trials = of("trial");
+        assert_eq!(trials.len(), 1, "{all}");
+        assert_eq!((trials[0]["good"].as_u64(), trials[0]["bad"].as_u64()), (Some(good as u64), Some(bad as u64)));
+        // The pause: logged once; no window starts while paused, and the half-seconds the
+        // joystick was not heard through (up to 1.5 s before the pause) get no label.
+        let events = of("event");
+        let pauses: Vec<&serde_json::Value> = events.iter().filter(|e| e["what"] == "pause").collect();
+        assert_eq!(pauses.len(), 1, "{all}");
+        let pause_tick = pauses[0]["tick"].as_u64().unwrap();
+        let go_on: Vec<u64> =
+            events.iter().filter(|e| e["what"] == "go_on").map(|e| e["tick"].as_u64().unwrap()).collect();
+        assert_eq!(go_on.len(), 2, "the start and after the pause\n{all}");
+        let tick = |l: &serde_json::Value, k: &str| l[k].as_u64().unwrap();
+        assert!(!labels.iter().any(|l| (pause_tick..go_on[1]).contains(&tick(l, "tick_start"))), "{all}");
+        let silent: Vec<&serde_json::Value> = labels
+            .iter()
+            .filter(|l| tick(l, "tick_end") + 30 > pause_tick && tick(l, "tick_start") < pause_tick)
+            .collect();
+        assert!(!silent.is_empty() && silent.iter().all(|l| l["value"].is_null()), "{silent:?}\n{all}");
+        assert!(
+            labels.iter().any(|l| tick(l, "tick_start") >= go_on[1] && value(l).as_deref() == Some("good")),
+            "no labels after the pause\n{all}"
+        );
+
+        // The model deploys in the simulator, trains offline from the log, and the session resumes.
+        let run = Command::new(appl())
+            .args(["run", "--world", "barn:42", "--policy", session.to_str().unwrap(), "--json"])
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "appl run --policy: {}", String::from_utf8_lossy(&run.stderr));
+        let offline = session.join("offline");
+        let train = Command::new(appl())
+            .args(["train", "--from-session", session.to_str().unwrap(), "--updates", "20"])
+            .output()
+            .unwrap();
+        assert!(train.status.success(), "appl train --from-session: {}", String::from_utf8_lossy(&train.stderr));
+        assert!(offline.join("model.json").is_file());
+        // The browser's teach cannot continue a robot session: it says which command can, and
+        // leaves the log as it was.
+        let before = std::fs::read(session.join("session.jsonl")).unwrap();
+        let browser = Command::new(appl()).args(["teach", "--resume", session.to_str().unwrap()]).output().unwrap();
+        let err = String::from_utf8_lossy(&browser.stderr);
+        assert!(!browser.status.success() && err.contains("appl ros teach --resume"), "appl teach --resume: {err}");
+        assert_eq!(std::fs::read(session.join("session.jsonl")).unwrap(), before, "appl teach --resume wrote the log");
+        let mut resumed =
+            master.spawn(appl(), &["ros", "teach", "--resume", session.to_str().unwrap(), "--periods", "2"]);
+        resumed.name = "appl ros teach --resume".into();
+        resumed.wait_for("the resumed session's end", Duration::from_secs(60), |l| l.contains(" stopped: "));
+        assert!(resumed.child.wait().unwrap().success(), "{}", resumed.text());
+        assert!(resumed.lines().iter().any(|l| l.starts_with(&format!("resuming {}: 1 trials", session.display()))));
+        let lines = log_lines(&session);
+        assert!(lines.iter().any(|v| v["kind"] == "event" && v["what"] == "resume"));
+        let trials: Vec<u64> =
+            lines.iter().filter(|v| v["kind"] == "trial").map(|v| v["trial"].as_u64().unwrap()).collect();
+        assert_eq!(trials, vec![1, 2]);
     });
 }

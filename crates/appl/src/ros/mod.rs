@@ -1,10 +1,14 @@
 //! `appl ros`: APPLE on a ROS 1 graph (issue 17). `sim` exposes appl's simulated Jackal and
 //! navigation stack as the Jackal's topics and dynamic_reconfigure servers; `deploy` reads those
-//! topics on a robot (or the sim) and applies a model's θ at 1 Hz. The two share only the
-//! configuration read here and the `appl-ros` crate.
+//! topics on a robot (or the sim) and applies a model's θ at 1 Hz; `teach` is `appl teach` on
+//! the robot, with a joystick for the feedback. `deploy` and `teach` share the robot's side
+//! ([`robot`]: inputs → observation, θ → Reconfigure calls); all three share the configuration
+//! read here and the `appl-ros` crate.
 
 mod deploy;
+mod robot;
 mod sim;
+mod teach;
 
 use anyhow::{Context, Result};
 use appl_ros::config::RosConfig;
@@ -21,12 +25,17 @@ pub enum RosCommand {
     /// Drive move_base's parameters from a model: read the scan, plan and odometry, decide θ at
     /// 1 Hz, apply it through dynamic_reconfigure.
     Deploy(deploy::DeployArgs),
+    /// `appl teach` on the robot: θ picked every second (30 % at random) and applied as deploy
+    /// does, the teacher's sensor_msgs/Joy turned into a label every half-second (negative-only:
+    /// silence = good, B = bad), learned online; paused while the joystick is silent.
+    Teach(teach::TeachArgs),
 }
 
 pub fn run(command: &RosCommand) -> Result<()> {
     match command {
         RosCommand::Sim(args) => sim::run(args),
         RosCommand::Deploy(args) => deploy::run(args),
+        RosCommand::Teach(args) => teach::run(args),
     }
 }
 

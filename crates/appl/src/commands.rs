@@ -493,6 +493,36 @@ pub fn render(args: &RenderArgs) -> Result<()> {
     Ok(())
 }
 
+/// What a new teaching session (`appl teach`, `appl ros teach`) learns with: its method (APPLE
+/// only), feedback mode (default negative-only), library and hyperparameters (teaching's, with
+/// `--hyper` on top; two feedback levels).
+pub fn teaching_choices(
+    method: &str,
+    mode: Option<&str>,
+    learner: &LearnerFiles,
+) -> Result<(
+    appl_learn::policy::Method,
+    appl_teach::protocol::Mode,
+    Vec<appl_nav::params::ParamSet>,
+    appl_learn::train::Hyper,
+)> {
+    use appl_learn::policy::Method;
+    let method: Method = method.parse().map_err(anyhow::Error::msg).context("--method")?;
+    if !matches!(method, Method::Discrete | Method::Continuous) {
+        bail!("--method {method}: teaching trains APPLE (apple-disc or apple-cont)");
+    }
+    let mode: appl_teach::protocol::Mode =
+        mode.unwrap_or("negative-only").parse().map_err(anyhow::Error::msg).context("--mode")?;
+    let library = learner.library()?;
+    let hyper = learner.hyper(appl_teach::learner::teach_hyper(method), appl_learn::train::Hyper::validate)?;
+    if let Some(p) = &learner.hyper
+        && (hyper.method != method || hyper.levels != appl_learn::feedback::Levels::Discrete(2))
+    {
+        bail!("--hyper {}: method comes from --method, and teaching feedback has 2 levels", p.display());
+    }
+    Ok((method, mode, library, hyper))
+}
+
 /// A session continues (or is trained from) in the physics it was driven with.
 pub fn same_session_physics(header: &appl_teach::log::Header, physics: PhysicsArg, dir: &Path) -> Result<()> {
     let physics = appl_sim::Physics::from(physics);

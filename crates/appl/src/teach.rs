@@ -2,12 +2,9 @@
 
 use anyhow::{Context, Result, bail};
 use appl_learn::checkpoint::{MethodHyper, ModelCard, current_ranges};
-use appl_learn::feedback::Levels;
-use appl_learn::policy::Method;
-use appl_learn::train::{Hyper, Progress};
+use appl_learn::train::Progress;
 use appl_teach::learner::{BackgroundLearner, Learn, teach_hyper};
 use appl_teach::log::{self, Header, LOG_VERSION, SessionLog};
-use appl_teach::protocol::Mode;
 use appl_teach::server::{self, ServeOptions};
 use appl_teach::session::{Resume, SessionConfig, TeachSession};
 use clap::Args;
@@ -127,19 +124,8 @@ pub fn teach(args: &TeachArgs) -> Result<()> {
 type Prepared = (PathBuf, Header, Box<dyn Learn>, Resume, SessionLog);
 
 fn new_session(args: &TeachArgs) -> Result<Prepared> {
-    let method: Method = args.method.parse().map_err(anyhow::Error::msg).context("--method")?;
-    if !matches!(method, Method::Discrete | Method::Continuous) {
-        bail!("--method {method}: teaching trains APPLE (apple-disc or apple-cont)");
-    }
-    let mode: Mode =
-        args.mode.as_deref().unwrap_or("negative-only").parse().map_err(anyhow::Error::msg).context("--mode")?;
-    let library = args.learner.library()?;
-    let hyper = args.learner.hyper(teach_hyper(method), Hyper::validate)?;
-    if let Some(p) = &args.learner.hyper
-        && (hyper.method != method || hyper.levels != Levels::Discrete(2))
-    {
-        bail!("--hyper {}: method comes from --method, and teaching feedback has 2 levels", p.display());
-    }
+    let (method, mode, library, hyper) =
+        crate::commands::teaching_choices(&args.method, args.mode.as_deref(), &args.learner)?;
     // One world; checked before anything is written.
     let worlds = args.world.parse::<appl_world::spec::WorldSpec>()?.load()?;
     if worlds.len() != 1 {

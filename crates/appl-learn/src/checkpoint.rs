@@ -92,6 +92,41 @@ pub struct ModelCard {
     pub resume: Option<ResumeCard>,
 }
 
+impl ModelCard {
+    /// A new model's card, before training: seed 0, one thread, no budget, worlds or progress,
+    /// the default tier and physics, today's parameter ranges; saving fills in the weights.
+    /// Callers set the rest with struct-update syntax.
+    pub fn new(
+        name: String,
+        method: Method,
+        library: Vec<ParamSet>,
+        hyper: MethodHyper,
+        code_version: String,
+    ) -> ModelCard {
+        ModelCard {
+            format: String::new(),
+            name,
+            method,
+            library,
+            param_ranges: current_ranges(),
+            hyper,
+            seed: 0,
+            threads: 1,
+            budget: 0,
+            worlds: String::new(),
+            tier: appl_nav::move_base::Tier::default(),
+            physics: appl_sim::Physics::default(),
+            progress: Progress::default(),
+            wall_s: 0.0,
+            code_version,
+            weights: String::new(),
+            weights_bytes: 0,
+            weights_fnv1a: String::new(),
+            resume: None,
+        }
+    }
+}
+
 /// A file beside the card, with what it must hold.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -7,7 +7,7 @@
 use crate::error::FieldError;
 use crate::model::{Decision, ModelCore, Obs};
 use appl_learn::Learner;
-use appl_learn::checkpoint::{self, MethodHyper, ModelCard, current_ranges};
+use appl_learn::checkpoint::{self, MethodHyper, ModelCard};
 use appl_learn::dataset::{Action as StoredAction, Dataset, Sample};
 use appl_learn::feedback::Levels;
 use appl_learn::observation::{BEAMS, CompactObservation, OBS_DIM};
@@ -261,14 +261,7 @@ impl FeedbackTrainer {
         let dir = std::path::Path::new(dir);
         std::fs::create_dir_all(dir).map_err(|e| FieldError::new("path", format!("{}: {e}", dir.display())))?;
         let card = ModelCard {
-            format: String::new(),
-            name: self.name.clone(),
-            method: self.hyper.method,
-            library: self.library.clone(),
-            param_ranges: current_ranges(),
-            hyper: MethodHyper::Apple(self.hyper.clone()),
             seed: self.seed,
-            threads: 1,
             budget: self.budget.unwrap_or(self.status.samples),
             worlds: worlds.to_string(),
             tier,
@@ -279,12 +272,13 @@ impl FeedbackTrainer {
                 updates: self.status.updates,
                 ..Progress::default()
             },
-            wall_s: 0.0,
-            code_version: format!("{} (appl-py)", env!("CARGO_PKG_VERSION")),
-            weights: String::new(),
-            weights_bytes: 0,
-            weights_fnv1a: String::new(),
-            resume: None,
+            ..ModelCard::new(
+                self.name.clone(),
+                self.hyper.method,
+                self.library.clone(),
+                MethodHyper::Apple(self.hyper.clone()),
+                format!("{} (appl-py)", env!("CARGO_PKG_VERSION")),
+            )
         };
         let file = dir.join("model.json");
         checkpoint::save(&file, &card, self.learner.vars()).map_err(|e| FieldError::new("path", e.to_string()))?;

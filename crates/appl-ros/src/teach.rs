@@ -125,7 +125,9 @@ pub enum Output {
 /// A teaching session on the robot.
 pub struct RobotTeach {
     cfg: RobotTeachConfig,
-    learner: Box<dyn Learn>,
+    /// None when replaying a recording ([`RobotTeach::replay`]): θ comes from the recording
+    /// and the labels are only reported.
+    learner: Option<Box<dyn Learn>>,
     reader: JoyReader,
     rng: StreamRng,
     windows: Windows,
@@ -151,6 +153,17 @@ pub struct RobotTeach {
 
 impl RobotTeach {
     pub fn new(cfg: RobotTeachConfig, learner: Box<dyn Learn>, resume: Resume) -> Result<RobotTeach, String> {
+        Self::build(cfg, Some(learner), resume)
+    }
+
+    /// A session replaying a recording (`appl train --from-rosbag`): the same windows, labels,
+    /// pauses and trials, with θ supplied at each step ([`RobotTeach::step_recorded`]) instead
+    /// of picked, and no learner (the labelled samples come out as `sample` lines).
+    pub fn replay(cfg: RobotTeachConfig) -> Result<RobotTeach, String> {
+        Self::build(cfg, None, Resume::default())
+    }
+
+    fn build(cfg: RobotTeachConfig, learner: Option<Box<dyn Learn>>, resume: Resume) -> Result<RobotTeach, String> {
         if cfg.library.is_empty() {
             return Err("the library is empty".into());
         }
@@ -206,14 +219,45 @@ impl RobotTeach {
     pub fn theta(&self) -> &ParamSet {
         &self.current.theta
     }
-    pub fn learner(&mut self) -> &mut dyn Learn {
-        self.learner.as_mut()
+    /// The last pick (θ, its library index, whether it was exploring), as last sent.
+    pub fn pick(&self) -> &Pick {
+        &self.current
+    }
+    /// Ticks since the trial in progress began.
+    pub fn trial_ticks(&self) -> u64 {
+        self.tick - self.trial_start_tick
+    }
+    /// The learner (None when replaying a recording).
+    pub fn learner(&mut self) -> Option<&mut (dyn Learn + 'static)> {
+        self.learner.as_deref_mut()
     }
 
     /// One period of [`TICK_S`] has passed: `joys` are the `buttons` of the Joy messages that
     /// arrived during it, in order; `observed` is what the robot's inputs say now (or why they
     /// cannot be used: then θ stays and no window opens).
     pub fn step(&mut self, observed: Result<&Observed, String>, joys: &[&[i32]]) -> Vec<Output> {
+        self.step_with(observed, joys, None)
+    }
+
+    /// [`RobotTeach::step`] for a recording: `recorded` is the θ that was in force on the robot
+    /// for this step's half-second. Each window opens with it (a recording's half-seconds are
+    /// not aligned with the decisions that were made live, so each window takes the θ it was
+    /// driven with rather than the one of the last 1 Hz boundary); nothing is picked or applied.
+    pub fn step_recorded(
+        &mut self,
+        observed: Result<&Observed, String>,
+        joys: &[&[i32]],
+        recorded: &Pick,
+    ) -> Vec<Output> {
+        self.step_with(observed, joys, Some(recorded))
+    }
+
+    fn step_with(
+        &mut self,
+        observed: Result<&Observed, String>,
+        joys: &[&[i32]],
+        recorded: Option<&Pick>,
+    ) -> Vec<Output> {
         let mut out = Vec::new();
         self.tick += 1;
         if self.running {
@@ -275,11 +319,16 @@ impl RobotTeach {
         }
         if self.running {
             // Without an observation θ stays; the windows of this period record it as in force.
-            if self.phase.is_multiple_of(PARAM_PERIOD_TICKS)
+            if let Some(pick) = recorded {
+                if self.phase.is_multiple_of(WINDOW_TICKS) && observed.is_ok() {
+                    self.current = pick.clone();
+                }
+            } else if self.phase.is_multiple_of(PARAM_PERIOD_TICKS)
                 && let Ok(o) = observed
+                && let Some(learner) = &self.learner
             {
                 let x = self.features(o);
-                let policy = self.learner.policy();
+                let policy = learner.policy();
                 let pick = windows::pick(&policy, &x, &self.cfg.library, self.cfg.explore_rate, true, &mut self.rng);
                 self.unapplied = false;
                 out.push(Output::Apply(pick.theta.clone()));
@@ -395,8 +444,8 @@ impl RobotTeach {
                 }
                 None => {}
             }
-            if let Some(s) = l.sample {
-                self.learner.push(s);
+            if let (Some(s), Some(learner)) = (l.sample, self.learner.as_mut()) {
+                learner.push(s);
             }
             out.push(Output::Session(Event::Label(l.made)));
             out.push(Output::Session(Event::Sample(Box::new(l.logged))));

@@ -9,8 +9,11 @@
 //! - [`log`]: the append-only session log and its recovery for `--resume`;
 //! - [`windows`]: the half-second feedback windows, their labels and the θ picks, free of the
 //!   simulator so that the robot session (`appl ros teach`) shares them;
-//! - [`server`]: axum + WebSocket, the real-time clock, the teacher lock, attention pauses.
+//! - [`server`]: axum + WebSocket, the real-time clock, the teacher lock, attention pauses, and
+//!   the same fan-out for the robot dashboard;
+//! - [`dashboard`]: what the robot dashboard (`appl ros teach --dashboard`) shows, frame by frame.
 
+pub mod dashboard;
 pub mod learner;
 pub mod log;
 pub mod protocol;

@@ -8,6 +8,7 @@
 //! focus, the gamepad in use disconnects, its heartbeat stops for [`HEARTBEAT_TIMEOUT`], or the
 //! tab closes.
 
+use crate::dashboard::{RobotFrame, RobotInfo, SaveView, Update};
 use crate::log::SessionLog;
 use crate::protocol::{self, ClientMessage, Control, GamepadState, Mode, ProtocolError};
 use crate::session::{Event, Frame, TeachSession};
@@ -20,9 +21,10 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use futures_util::{SinkExt, StreamExt};
 use serde::Serialize;
+use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::time::{Duration, Instant};
 
@@ -39,6 +41,11 @@ const QUEUE: usize = 512;
 const IN_FLIGHT: usize = 64;
 /// Commands the session thread handles before it looks at its clock again.
 const COMMANDS_PER_TURN: usize = 256;
+/// The robot loop's updates waiting for the dashboard thread at most; beyond this, updates
+/// are dropped (the robot loop never waits for the dashboard).
+const DASHBOARD_BACKLOG: usize = 64;
+/// Labels a newly opened dashboard tab is sent, for its timeline.
+const DASHBOARD_LABELS: usize = 240;
 
 const INDEX_HTML: &str = include_str!("../assets/index.html");
 const APP_JS: &str = include_str!("../assets/app.js");
@@ -80,6 +87,8 @@ enum Command {
         id: u64,
         bytes: usize,
     },
+    /// From the robot loop, for the dashboard's tabs (see [`Dashboard::publish`]).
+    Publish(Box<Update>),
 }
 
 /// What the web handlers share.
@@ -189,6 +198,15 @@ enum Out<'a> {
     Error { seq: Option<u64>, message: String },
 }
 
+/// The robot dashboard's own messages (the others it sends are [`Out`]'s).
+#[derive(Serialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+enum RobotOut<'a> {
+    Frame(&'a RobotFrame),
+    /// A save, or a failed one.
+    Saved(&'a SaveView),
+}
+
 /// The grace of [`crate::session::GRACE_TICKS`] (at real time) at `speed`: the same wall time.
 fn grace_ticks(speed: f64) -> u64 {
     (crate::session::GRACE_TICKS as f64 * speed).ceil() as u64
@@ -204,11 +222,74 @@ struct Conn {
     last_seq: Option<u64>,
 }
 
+/// The open tabs of a thread that serves them (the teaching session's, the robot dashboard's):
+/// each has its bounded queue, and a tab whose queue is full loses what is sent to it, so
+/// that the thread never waits for a tab.
+#[derive(Default)]
+struct Tabs {
+    conns: Vec<Conn>,
+}
+
+impl Tabs {
+    fn add(&mut self, id: u64, tx: tokio::sync::mpsc::Sender<Outgoing>) {
+        self.conns.push(Conn { id, tx, last_seq: None });
+    }
+
+    fn remove(&mut self, id: u64) {
+        self.conns.retain(|c| c.id != id);
+    }
+
+    /// The oldest open tab.
+    fn oldest(&self) -> Option<u64> {
+        self.conns.first().map(|c| c.id)
+    }
+
+    fn broadcast(&self, msg: &str) {
+        self.broadcast_shared(&Arc::from(msg));
+    }
+
+    fn broadcast_shared(&self, shared: &Outgoing) {
+        for c in &self.conns {
+            let _ = c.tx.try_send(shared.clone());
+        }
+    }
+
+    fn send_to(&self, id: u64, msg: &str) {
+        self.send_shared(id, &Arc::from(msg));
+    }
+
+    fn send_shared(&self, id: u64, msg: &Outgoing) {
+        if let Some(c) = self.conns.iter().find(|c| c.id == id) {
+            let _ = c.tx.try_send(msg.clone());
+        }
+    }
+
+    fn error(&self, id: u64, seq: Option<u64>, message: String) {
+        self.send_to(id, &text(&Out::Error { seq, message }));
+    }
+
+    /// The tab's text message parsed and checked against its last `seq` (which it then
+    /// becomes); None for a tab that has gone; a refused message has been answered.
+    fn parse(&mut self, id: u64, text: &str) -> Option<ClientMessage> {
+        let conn = self.conns.iter_mut().find(|c| c.id == id)?;
+        match protocol::parse(text, conn.last_seq) {
+            Ok(m) => {
+                conn.last_seq = Some(m.seq());
+                Some(m)
+            }
+            Err(e) => {
+                self.error(id, None, e.to_string());
+                None
+            }
+        }
+    }
+}
+
 struct SessionThread {
     session: TeachSession,
     log: SessionLog,
     opts: ServeOptions,
-    conns: Vec<Conn>,
+    tabs: Tabs,
     teacher: Option<u64>,
     speed: f64,
     last_heartbeat: Option<Instant>,
@@ -229,7 +310,7 @@ impl SessionThread {
             session,
             log,
             opts,
-            conns: Vec::new(),
+            tabs: Tabs::default(),
             teacher: None,
             last_heartbeat: None,
             inattention: None,
@@ -293,20 +374,15 @@ impl SessionThread {
     }
 
     fn broadcast(&self, msg: &str) {
-        let shared: Outgoing = Arc::from(msg);
-        for c in &self.conns {
-            let _ = c.tx.try_send(shared.clone());
-        }
+        self.tabs.broadcast(msg);
     }
 
     fn send_to(&self, id: u64, msg: &str) {
-        if let Some(c) = self.conns.iter().find(|c| c.id == id) {
-            let _ = c.tx.try_send(Arc::from(msg));
-        }
+        self.tabs.send_to(id, msg);
     }
 
     fn error(&self, id: u64, seq: Option<u64>, message: String) {
-        self.send_to(id, &text(&Out::Error { seq, message }));
+        self.tabs.error(id, seq, message);
     }
 
     fn append(&mut self, value: &impl Serialize) {
@@ -391,7 +467,7 @@ impl SessionThread {
     fn command(&mut self, cmd: Command) {
         match cmd {
             Command::Connect { id, tx } => {
-                self.conns.push(Conn { id, tx, last_seq: None });
+                self.tabs.add(id, tx);
                 if self.teacher.is_none() {
                     self.teacher = Some(id);
                     self.last_heartbeat = Some(Instant::now());
@@ -400,12 +476,12 @@ impl SessionThread {
                 self.hello(id);
             }
             Command::Disconnect { id } => {
-                self.conns.retain(|c| c.id != id);
+                self.tabs.remove(id);
                 if self.teacher == Some(id) {
                     self.teacher = None;
                     self.last_heartbeat = None;
                     self.pause_for("the teaching tab closed");
-                    if let Some(next) = self.conns.first().map(|c| c.id) {
+                    if let Some(next) = self.tabs.oldest() {
                         self.teacher = Some(next);
                         self.last_heartbeat = Some(Instant::now());
                         self.hello(next);
@@ -414,15 +490,10 @@ impl SessionThread {
             }
             Command::Binary { id } => self.error(id, None, ProtocolError::Binary.to_string()),
             Command::TooLarge { id, bytes } => self.error(id, None, ProtocolError::TooLarge(bytes).to_string()),
+            // Only the robot dashboard's handle publishes.
+            Command::Publish(_) => {}
             Command::Text { id, text, _permit } => {
-                let Some(conn) = self.conns.iter().find(|c| c.id == id) else { return };
-                let msg = match protocol::parse(&text, conn.last_seq) {
-                    Ok(m) => m,
-                    Err(e) => return self.error(id, None, e.to_string()),
-                };
-                if let Some(c) = self.conns.iter_mut().find(|c| c.id == id) {
-                    c.last_seq = Some(msg.seq());
-                }
+                let Some(msg) = self.tabs.parse(id, &text) else { return };
                 if self.teacher != Some(id) {
                     if !matches!(msg, ClientMessage::Attention { .. }) {
                         self.error(id, Some(msg.seq()), "read-only view: another tab is teaching".into());
@@ -557,5 +628,313 @@ impl SessionThread {
                 }
             }
         }
+    }
+}
+
+/// The robot loop's side of the dashboard: publishing never blocks and never grows without
+/// bound — while [`DASHBOARD_BACKLOG`] updates wait for the dashboard thread, more are dropped.
+#[derive(Clone)]
+pub struct Dashboard {
+    commands: Sender<Command>,
+    pending: Arc<AtomicUsize>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl Dashboard {
+    /// Hands `update` to the dashboard thread; false when it was dropped (the thread is behind
+    /// or gone).
+    pub fn publish(&self, update: Update) -> bool {
+        if self.pending.fetch_add(1, Ordering::AcqRel) >= DASHBOARD_BACKLOG {
+            self.pending.fetch_sub(1, Ordering::AcqRel);
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+            return false;
+        }
+        if self.commands.send(Command::Publish(Box::new(update))).is_err() {
+            self.pending.fetch_sub(1, Ordering::AcqRel);
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+            return false;
+        }
+        true
+    }
+
+    /// Updates dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
+/// Starts the robot dashboard's thread: every tab gets `info`, the labels of late, the newest
+/// frame, and then what the robot loop publishes; nothing a tab sends changes anything. Returns
+/// the robot loop's handle and the handle the web server routes to ([`router`], [`serve`]).
+pub fn spawn_dashboard(info: RobotInfo) -> (Dashboard, App) {
+    let (commands, rx) = channel();
+    let pending = Arc::new(AtomicUsize::new(0));
+    let info = serde_json::to_value(&info).expect("the dashboard's info serialises");
+    let mut hub = DashboardThread { tabs: Tabs::default(), info, frame: None, labels: VecDeque::new() };
+    let counter = pending.clone();
+    std::thread::Builder::new()
+        .name("teach-dashboard".into())
+        .spawn(move || {
+            while let Ok(cmd) = rx.recv() {
+                if matches!(cmd, Command::Publish(_)) {
+                    counter.fetch_sub(1, Ordering::AcqRel);
+                }
+                hub.command(cmd);
+            }
+        })
+        .expect("spawning the dashboard thread");
+    let dashboard = Dashboard { commands: commands.clone(), pending, dropped: Arc::new(AtomicU64::new(0)) };
+    (dashboard, App { commands, next_id: Arc::new(AtomicU64::new(1)) })
+}
+
+/// Shown on every dashboard tab.
+const DASHBOARD_MESSAGE: &str =
+    "Read-only dashboard of `appl ros teach`: the robot is taught from the joystick, nothing here changes it.";
+
+struct DashboardThread {
+    tabs: Tabs,
+    /// `hello.session`; its `trials` grow with the `trial` updates.
+    info: serde_json::Value,
+    frame: Option<Outgoing>,
+    labels: VecDeque<Outgoing>,
+}
+
+impl DashboardThread {
+    fn command(&mut self, cmd: Command) {
+        match cmd {
+            Command::Connect { id, tx } => {
+                self.tabs.add(id, tx);
+                let hello = Out::Hello { role: "dashboard", message: Some(DASHBOARD_MESSAGE), session: &self.info };
+                self.tabs.send_to(id, &text(&hello));
+                for l in &self.labels {
+                    self.tabs.send_shared(id, l);
+                }
+                if let Some(f) = &self.frame {
+                    self.tabs.send_shared(id, f);
+                }
+            }
+            Command::Disconnect { id } => self.tabs.remove(id),
+            Command::Binary { id } => self.tabs.error(id, None, ProtocolError::Binary.to_string()),
+            Command::TooLarge { id, bytes } => self.tabs.error(id, None, ProtocolError::TooLarge(bytes).to_string()),
+            Command::Text { id, text, _permit } => {
+                // The page's heartbeat asks nothing; anything else is refused.
+                if let Some(msg) = self.tabs.parse(id, &text)
+                    && !matches!(msg, ClientMessage::Attention { .. })
+                {
+                    self.tabs.error(
+                        id,
+                        Some(msg.seq()),
+                        "read-only dashboard: the robot is taught from the joystick, not from this page".into(),
+                    );
+                }
+            }
+            Command::Publish(update) => self.publish(*update),
+        }
+    }
+
+    fn publish(&mut self, update: Update) {
+        let msg: Outgoing = Arc::from(match &update {
+            Update::Frame(f) => serde_json::to_string(&RobotOut::Frame(f)).expect("frames serialise"),
+            Update::Label(l) => text(&Out::Label(l)),
+            Update::Trial(t) => text(&Out::Trial(t)),
+            Update::Saved(s) => serde_json::to_string(&RobotOut::Saved(s)).expect("saves serialise"),
+        });
+        match update {
+            Update::Frame(_) => self.frame = Some(msg.clone()),
+            Update::Label(_) => {
+                if self.labels.len() == DASHBOARD_LABELS {
+                    self.labels.pop_front();
+                }
+                self.labels.push_back(msg.clone());
+            }
+            Update::Trial(t) => {
+                if let Some(trials) = self.info.get_mut("trials").and_then(|v| v.as_array_mut()) {
+                    trials.push(serde_json::to_value(&t).expect("a trial serialises"));
+                }
+            }
+            Update::Saved(_) => {}
+        }
+        self.tabs.broadcast_shared(&msg);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dashboard::{
+        JoystickInfo, LabelCounts, LearnerView, RobotFrame, RobotInfo, SaveView, SavesView, ScanLayout, Topics,
+    };
+    use crate::protocol::Mode;
+    use appl_learn::policy::Method;
+
+    fn info() -> RobotInfo {
+        RobotInfo {
+            robot: true,
+            world: "robot".into(),
+            node: "/appl_teach".into(),
+            method: Method::Discrete,
+            mode: Mode::NegativeOnly,
+            explore_rate: 0.3,
+            dir: "d".into(),
+            log: "d/session.jsonl".into(),
+            params: appl_nav::params::PARAMS.iter().map(|p| p.name).collect(),
+            library: appl_nav::params::ParamSet::library_all(),
+            footprint: vec![[0.0, 0.0, 0.21, 0.155]],
+            scan: ScanLayout {
+                beams: 720,
+                angle_min: -2.35,
+                angle_max: 2.35,
+                range_max: 30.0,
+                clip: 5.0,
+                mount: [0.0; 3],
+            },
+            topics: Topics { scan: "/s".into(), plan: "/p".into(), odometry: "/o".into() },
+            joystick: JoystickInfo { topic: "/joy".into(), good: 0, bad: 1, next_trial: 7, timeout_s: 1.5 },
+            frame_hz: 10.0,
+            trials: Vec::new(),
+            deploys: Vec::new(),
+        }
+    }
+
+    fn frame(tick: u64) -> RobotFrame {
+        RobotFrame {
+            tick,
+            time: tick as f64 * 0.05,
+            trial: 1,
+            trial_s: 0.0,
+            state: "paused",
+            reason: Some("waiting".into()),
+            mode: Mode::NegativeOnly,
+            inputs: None,
+            pose: Some([0.0; 3]),
+            velocity: Some([0.0; 2]),
+            scan: vec![1.0; 720],
+            plan: Vec::new(),
+            goal_direction: Some(0.0),
+            applied: None,
+            apply_error: None,
+            labels: LabelCounts::default(),
+            presses: Vec::new(),
+            learner: LearnerView { samples: 0, updates: 0, loss: None },
+            trials: 0,
+            saves: SavesView::default(),
+        }
+    }
+
+    fn recv(rx: &mut tokio::sync::mpsc::Receiver<Outgoing>) -> serde_json::Value {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            if let Ok(m) = rx.try_recv() {
+                return serde_json::from_str(&m).unwrap();
+            }
+            assert!(Instant::now() < deadline, "nothing came");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    #[test]
+    fn the_dashboard_fans_out_read_only_and_a_tab_that_does_not_read_loses_messages_not_the_robot() {
+        let (dash, app) = spawn_dashboard(info());
+        assert!(dash.publish(Update::Frame(Box::new(frame(1)))));
+        // A tab that opens late gets the hello and the newest frame.
+        let (tx, mut rx) = tokio::sync::mpsc::channel(QUEUE);
+        app.commands.send(Command::Connect { id: 1, tx }).unwrap();
+        let hello = recv(&mut rx);
+        assert_eq!((hello["type"].as_str(), hello["role"].as_str()), (Some("hello"), Some("dashboard")));
+        assert_eq!(hello["session"]["robot"], true);
+        assert_eq!(hello["session"]["params"].as_array().unwrap().len(), 8);
+        let f = recv(&mut rx);
+        assert_eq!((f["type"].as_str(), f["tick"].as_u64()), (Some("frame"), Some(1)));
+        assert_eq!(f["scan"].as_array().unwrap().len(), 720);
+        // What a tab sends is refused (the heartbeat is not answered), malformed text named.
+        let sem = Arc::new(tokio::sync::Semaphore::new(4));
+        for text in [
+            r#"{"type":"attention","seq":1,"visible":true,"focused":true,"gamepad":"none"}"#,
+            r#"{"type":"control","seq":2,"action":"start"}"#,
+            "{",
+        ] {
+            let _permit = sem.clone().try_acquire_owned().unwrap();
+            app.commands.send(Command::Text { id: 1, text: text.into(), _permit }).unwrap();
+        }
+        let e = recv(&mut rx);
+        assert_eq!((e["type"].as_str(), e["seq"].as_u64()), (Some("error"), Some(2)), "{e}");
+        assert!(e["message"].as_str().unwrap().contains("read-only dashboard"));
+        let e = recv(&mut rx);
+        assert!(e["message"].as_str().unwrap().contains("not a valid message"), "{e}");
+        // Labels, trials and saves go out in the browser session's shapes; a trial joins the
+        // hello of later tabs.
+        let label = crate::session::LabelMade {
+            window: 3,
+            trial: 1,
+            tick_start: 21,
+            tick_end: 31,
+            set: Some(0),
+            set_name: "default".into(),
+            value: Some(crate::protocol::Judgement::Bad),
+            presses: 1,
+            exploring: false,
+        };
+        dash.publish(Update::Label(label));
+        let trial = crate::session::TrialResult {
+            trial: 1,
+            outcome: crate::session::Outcome { outcome: "ended".into(), time_s: 3.0, path_length_m: 1.0 },
+            good: 4,
+            bad: 1,
+        };
+        dash.publish(Update::Trial(trial));
+        dash.publish(Update::Saved(SaveView { time: 3.0, path: "d/model.json".into(), error: None }));
+        let l = recv(&mut rx);
+        assert_eq!(
+            (l["type"].as_str(), l["value"].as_str(), l["window"].as_u64()),
+            (Some("label"), Some("bad"), Some(3))
+        );
+        assert_eq!(recv(&mut rx)["type"], "trial");
+        let s = recv(&mut rx);
+        assert_eq!((s["type"].as_str(), s["path"].as_str()), (Some("saved"), Some("d/model.json")));
+        let (tx2, mut rx2) = tokio::sync::mpsc::channel(QUEUE);
+        app.commands.send(Command::Connect { id: 2, tx: tx2 }).unwrap();
+        let hello = recv(&mut rx2);
+        assert_eq!(hello["session"]["trials"].as_array().unwrap().len(), 1);
+        assert_eq!(recv(&mut rx2)["type"], "label", "the timeline's labels come before the frame");
+        assert_eq!(recv(&mut rx2)["type"], "frame");
+        // Tab 1 stops reading: its queue fills, and publishing never waits; tab 2 reads on.
+        let end = QUEUE as u64 * 3;
+        let tick_of = |m: Outgoing| serde_json::from_str::<serde_json::Value>(&m).unwrap()["tick"].as_u64();
+        let (mut slowest, mut dropped) = (Duration::ZERO, 0);
+        let mut last = 0;
+        for tick in 2..end {
+            // Every frame reaches the dashboard's thread (a refused one is offered again), so
+            // that the silent tab is offered them all.
+            loop {
+                let t0 = Instant::now();
+                let accepted = dash.publish(Update::Frame(Box::new(frame(tick))));
+                slowest = slowest.max(t0.elapsed());
+                if accepted {
+                    break;
+                }
+                dropped += 1;
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            while let Ok(m) = rx2.try_recv() {
+                last = tick_of(m).unwrap_or(last);
+            }
+        }
+        assert!(slowest < Duration::from_millis(50), "publishing waited {slowest:?}");
+        assert_eq!(dash.dropped(), dropped);
+        while !dash.publish(Update::Frame(Box::new(frame(end)))) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while last < end {
+            assert!(Instant::now() < deadline, "the reading tab did not get the last frame: {last}");
+            if let Ok(m) = rx2.try_recv() {
+                last = tick_of(m).unwrap_or(last);
+            }
+        }
+        let mut queued = 0;
+        while rx.try_recv().is_ok() {
+            queued += 1;
+        }
+        assert_eq!(queued, QUEUE, "the silent tab's queue is full, and bounded");
     }
 }

@@ -117,6 +117,12 @@ fn main() {
     }
 }
 
+/// What a model card or a sample log records as the code that made it: the crate's version and
+/// the commit it was built from.
+fn code_version() -> String {
+    format!("{} ({})", env!("CARGO_PKG_VERSION"), env!("APPL_GIT_REV"))
+}
+
 /// Where the default job writes.
 fn default_results_dir() -> PathBuf {
     PathBuf::from("appl-results")

@@ -1,8 +1,7 @@
 //! `appl teach`: a person teaches the planner live in the browser (crates/appl-teach).
 
 use anyhow::{Context, Result, bail};
-use appl_learn::checkpoint::{MethodHyper, ModelCard, current_ranges};
-use appl_learn::train::Progress;
+use appl_learn::checkpoint::{MethodHyper, ModelCard};
 use appl_teach::learner::{BackgroundLearner, Learn, teach_hyper};
 use appl_teach::log::{self, Header, LOG_VERSION, SessionLog};
 use appl_teach::server::{self, ServeOptions};
@@ -82,25 +81,17 @@ pub fn teach(args: &TeachArgs) -> Result<()> {
         seed: header.seed,
     };
     let card = ModelCard {
-        format: String::new(),
-        name: format!("{}-teach", header.method),
-        method: header.method,
-        library: header.library.clone(),
-        param_ranges: current_ranges(),
-        hyper: MethodHyper::Apple(hyper),
         seed: header.seed,
-        threads: 1,
-        budget: 0,
         worlds: header.world.clone(),
         tier,
         physics: args.stack.physics.into(),
-        progress: Progress::default(),
-        wall_s: 0.0,
-        code_version: format!("{} ({})", env!("CARGO_PKG_VERSION"), env!("APPL_GIT_REV")),
-        weights: String::new(),
-        weights_bytes: 0,
-        weights_fnv1a: String::new(),
-        resume: None,
+        ..ModelCard::new(
+            format!("{}-teach", header.method),
+            header.method,
+            header.library.clone(),
+            MethodHyper::Apple(hyper),
+            crate::code_version(),
+        )
     };
     let session = TeachSession::new(cfg, learner, resume).map_err(anyhow::Error::msg)?;
     let app = server::spawn_session(session, log, ServeOptions { dir: dir.clone(), speed: args.speed, card });

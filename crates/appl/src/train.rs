@@ -3,7 +3,7 @@
 //! APPLR train through the same command (`crate::baselines`).
 
 use anyhow::{Context, Result, bail};
-use appl_learn::checkpoint::{self, MethodHyper, Model, ModelCard, current_ranges};
+use appl_learn::checkpoint::{self, MethodHyper, Model, ModelCard};
 use appl_learn::chunks::{ChunkRecord, ChunkWriter};
 use appl_learn::feedback::{BinScheme, BinsChoice, Levels};
 use appl_learn::policy::{LearnerState, Method};
@@ -72,8 +72,26 @@ pub struct TrainArgs {
     /// the session's method, library and 2 feedback levels. Default --out: DIR/offline.
     #[arg(long, conflicts_with_all = ["resume", "from_samples"])]
     pub from_session: Option<PathBuf>,
-    /// Network updates for --from-samples / --from-session (default: updates_per_sample ×
-    /// samples, at least 1000).
+    /// Train offline from a `rosbag record` of a robot run with a teacher's joystick (the
+    /// topics `appl ros teach` reads, the joystick and the servers' `parameter_updates`): the
+    /// samples the live session would have made, written to DIR/rosbag-samples.jsonl and trained
+    /// on as --from-samples does. Needs the `ros` feature. Default --out: appl-results/rosbag-NAME.
+    #[arg(long, conflicts_with_all = ["resume", "from_samples", "from_session"])]
+    pub from_rosbag: Option<PathBuf>,
+    /// --from-rosbag: topic, service and joystick names (TOML, as `appl ros … --config`); the
+    /// Jackal's and an Xbox pad's by default.
+    #[arg(long, requires = "from_rosbag")]
+    pub config: Option<PathBuf>,
+    /// --from-rosbag: the mode the teacher pressed in — negative-only (the default: every
+    /// 0.5 s, no press = good, B = bad) or explicit (A = good, B = bad, silence = no label).
+    #[arg(long, requires = "from_rosbag")]
+    pub mode: Option<String>,
+    /// --from-rosbag: θ where the bag has no dynamic_reconfigure update (as `appl run --params`;
+    /// default: `default`, θ1).
+    #[arg(long, requires = "from_rosbag")]
+    pub params: Option<String>,
+    /// Network updates for --from-samples / --from-session / --from-rosbag (default:
+    /// updates_per_sample × samples, at least 1000).
     #[arg(long)]
     pub updates: Option<u64>,
 }
@@ -321,8 +339,11 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     if let Some(dir) = &args.from_session {
         return train_from_session(args, dir);
     }
+    if let Some(bag) = &args.from_rosbag {
+        return from_rosbag(args, bag);
+    }
     if args.updates.is_some() && args.from_samples.is_none() {
-        bail!("--updates is for --from-samples and --from-session");
+        bail!("--updates is for --from-samples, --from-session and --from-rosbag");
     }
     let method: Method = args.method.parse().map_err(anyhow::Error::msg).context("--method")?;
     if args.bins.is_some() && matches!(method, Method::Appli | Method::Applr) {
@@ -541,7 +562,7 @@ fn library_and_hyper(args: &TrainArgs, method: Method, levels: Levels) -> Result
 }
 
 /// `--bins` applied to `hyper.scale` (a scheme's name, or explicit edges), then checked.
-fn apply_bins(args: &TrainArgs, hyper: &mut Hyper) -> Result<()> {
+pub(crate) fn apply_bins(args: &TrainArgs, hyper: &mut Hyper) -> Result<()> {
     let Some(text) = &args.bins else { return Ok(()) };
     let choice: BinsChoice = text.parse().map_err(anyhow::Error::msg).context("--bins")?;
     let scale = &mut hyper.scale;
@@ -642,26 +663,27 @@ pub fn new_card(
     tier: appl_nav::move_base::Tier,
 ) -> ModelCard {
     ModelCard {
-        format: String::new(),
-        name,
-        method,
-        library,
-        param_ranges: current_ranges(),
-        hyper,
         seed: args.seed,
         threads,
         budget: args.feedback.unwrap_or(0),
         worlds: args.world.clone(),
         tier,
         physics: args.stack.physics.into(),
-        progress: Progress::default(),
-        wall_s: 0.0,
-        code_version: format!("{} ({})", env!("CARGO_PKG_VERSION"), env!("APPL_GIT_REV")),
-        weights: String::new(),
-        weights_bytes: 0,
-        weights_fnv1a: String::new(),
-        resume: None,
+        ..ModelCard::new(name, method, library, hyper, crate::code_version())
     }
+}
+
+#[cfg(feature = "ros")]
+fn from_rosbag(args: &TrainArgs, bag: &Path) -> Result<()> {
+    crate::ros::train_from_rosbag(args, bag)
+}
+
+#[cfg(not(feature = "ros"))]
+fn from_rosbag(_: &TrainArgs, bag: &Path) -> Result<()> {
+    bail!(
+        "--from-rosbag {}: this appl was built without the `ros` feature (cargo build --release -p appl --features ros)",
+        bag.display()
+    )
 }
 
 /// `--from-session DIR`: `--from-samples DIR/session.jsonl` with the session's own method,
@@ -684,7 +706,7 @@ fn train_from_session(args: &TrainArgs, dir: &Path) -> Result<()> {
 }
 
 /// `--from-samples`: fit the model to a recorded log.
-fn train_offline(
+pub(crate) fn train_offline(
     args: &TrainArgs,
     hyper: Hyper,
     library: Vec<ParamSet>,

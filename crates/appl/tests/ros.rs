@@ -453,6 +453,106 @@ fn bad_input_gets_one_log_line_keeps_theta_and_panics_nothing() {
     });
 }
 
+/// Good input on the test's topics while the node serving the Reconfigure services dies and
+/// comes back, then the scan stops while the plan and odometry go on.
+const DEAD_AND_STALE: &str = r#"
+import time
+import rospy
+from sensor_msgs.msg import LaserScan
+from nav_msgs.msg import Path, Odometry
+from geometry_msgs.msg import PoseStamped
+rospy.init_node("appl_dead_and_stale", anonymous=True)
+scan_pub = rospy.Publisher("/bad/scan", LaserScan, queue_size=1)
+plan_pub = rospy.Publisher("/bad/plan", Path, queue_size=1)
+odom_pub = rospy.Publisher("/bad/odom", Odometry, queue_size=1)
+s = LaserScan()
+s.header.frame_id = "front_laser"
+s.angle_min, s.angle_max = -2.35619, 2.35619
+s.angle_increment = 4.71238 / 719
+s.range_min, s.range_max = 0.1, 30.0
+s.ranges = [2.0] * 720
+p = Path()
+p.header.frame_id = "odom"
+for i in range(80):
+    q = PoseStamped()
+    q.header.frame_id = "odom"
+    q.pose.position.x = 0.025 * i
+    q.pose.orientation.w = 1.0
+    p.poses.append(q)
+odom = Odometry()
+odom.header.frame_id = "odom"
+odom.pose.pose.orientation.w = 1.0
+for name, seconds, with_scan in [("good", 5.0, True), ("dead", 5.0, True), ("revived", 8.0, True),
+                                 ("stale", 5.0, False), ("back", 4.0, True)]:
+    print("PHASE " + name, flush=True)
+    end = time.time() + seconds
+    while time.time() < end and not rospy.is_shutdown():
+        if with_scan:
+            scan_pub.publish(s)
+        plan_pub.publish(p); odom_pub.publish(odom)
+        time.sleep(0.1)
+print("DONE", flush=True)
+"#;
+
+#[test]
+fn a_dead_reconfigure_service_and_a_stale_topic_get_one_line_each_and_deploy_recovers() {
+    with_ros(|master| {
+        let model = model(&master.dir);
+        let mut sim1 = sim(master, &["--linger"]);
+        let config = master.dir.join("dead.toml");
+        std::fs::write(&config, "[topics]\nscan = \"/bad/scan\"\nplan = \"/bad/plan\"\nodometry = \"/bad/odom\"\n")
+            .unwrap();
+        let mut deploy = deploy(master, &model, &["--config", config.to_str().unwrap()]);
+        let mut script = master.spawn(python3(), &["-c", DEAD_AND_STALE]);
+        script.name = "rospy publisher".into();
+        script.wait_for("the dead phase", Duration::from_secs(60), |l| l == "PHASE dead");
+        // The node serving all three Reconfigure services crashes (no unregistering).
+        let _ = sim1.child.kill();
+        let _ = sim1.child.wait();
+        script.wait_for("the revived phase", Duration::from_secs(30), |l| l == "PHASE revived");
+        let sim2 = sim(master, &["--linger"]);
+        script.wait_for("the script's end", Duration::from_secs(60), |l| l == "DONE");
+        std::thread::sleep(Duration::from_millis(1500));
+        assert!(deploy.alive(), "deploy exited\n{}", deploy.text());
+        let lines = deploy.lines();
+        let all = format!("{}\n{}\n{}", deploy.text(), script.text(), sim2.text());
+        assert!(!all.contains("panicked"), "{all}");
+        let position = |from: usize, what: &str, f: &dyn Fn(&str) -> bool| {
+            from + lines[from..].iter().position(|l| f(l)).unwrap_or_else(|| panic!("no {what}\n{all}"))
+        };
+        // Each dead service: one line, however many periods it stays dead.
+        let services = [
+            "/move_base/TrajectoryPlannerROS/set_parameters",
+            "/move_base/local_costmap/inflater_layer/set_parameters",
+            "/move_base/global_costmap/inflater_layer/set_parameters",
+        ];
+        let first_dead = position(0, "line about a dead service", &|l| services.iter().any(|s| l.contains(s)));
+        for s in services {
+            let n = lines.iter().filter(|l| l.contains(s) && !l.contains("recovered from")).count();
+            assert_eq!(n, 1, "{s}: {n} lines\n{all}");
+        }
+        assert!(lines[..first_dead].iter().any(|l| l.contains(" applied θ ")), "no θ before the crash\n{all}");
+        let revived = position(first_dead, "recovery from the dead services", &|l| {
+            l.contains("recovered from:") && services.iter().all(|s| l.contains(s))
+        });
+        assert!(
+            !lines[first_dead..revived].iter().any(|l| l.contains(" applied θ ")),
+            "θ counted as applied while its services were dead\n{all}"
+        );
+        // The restarted servers got θ again.
+        assert!(lines[revived..].iter().any(|l| l.contains(" applied θ ")), "no θ after the restart\n{all}");
+        assert!(!reconfigure_times(&sim2, "/move_base/TrajectoryPlannerROS").is_empty(), "{all}");
+        // The scan going stale: one line, θ kept, and recovery when it comes back.
+        let stale = position(revived, "line about the stale scan", &|l| l.contains("the last scan is"));
+        assert!(lines[stale].contains("keeping θ"), "{all}");
+        assert_eq!(lines.iter().filter(|l| l.contains("the last scan is")).count(), 1, "{all}");
+        let back =
+            position(stale, "recovery from the stale scan", &|l| l.contains("recovered from:") && l.contains("scan"));
+        assert!(!lines[stale..back].iter().any(|l| l.contains(" applied θ ")), "θ changed on a stale scan\n{all}");
+        assert!(lines[back..].iter().any(|l| l.contains(" applied θ ")), "no θ after the scan came back\n{all}");
+    });
+}
+
 /// A teacher's joystick, as joy_node publishes it (20 Hz, an Xbox pad's 11 buttons): B pressed
 /// for 0.2 s four times, then messages with too few buttons for 1 s and silence for 3 s (the
 /// joystick gone), then idle messages again.
@@ -610,5 +710,167 @@ fn teach_on_the_robot_labels_joystick_presses_pauses_when_it_falls_silent_and_ma
         let trials: Vec<u64> =
             lines.iter().filter(|v| v["kind"] == "trial").map(|v| v["trial"].as_u64().unwrap()).collect();
         assert_eq!(trials, vec![1, 2]);
+    });
+}
+
+/// Whether a node whose name contains `who` subscribes to `topic` on this master.
+fn subscribed(master: &Master, topic: &str, who: &str) -> bool {
+    master.python(&format!(
+        "import rosgraph, sys; subs = dict(rosgraph.Master('/t').getSystemState()[1]); sys.exit(0 if any('{who}' in n for n in subs.get('{topic}', [])) else 1)"
+    ))
+}
+
+fn wait_until(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !ok() {
+        assert!(start.elapsed() < limit, "no {what} within {limit:?}");
+        std::thread::sleep(Duration::from_millis(300));
+    }
+}
+
+/// The topics `appl ros teach` reads and the servers' updates, as a person would record them.
+const RECORDED: [&str; 7] = [
+    "/front/scan",
+    "/odometry/filtered",
+    "/move_base/TrajectoryPlannerROS/global_plan",
+    "/bluetooth_teleop/joy",
+    "/move_base/TrajectoryPlannerROS/parameter_updates",
+    "/move_base/local_costmap/inflater_layer/parameter_updates",
+    "/move_base/global_costmap/inflater_layer/parameter_updates",
+];
+
+#[test]
+fn a_rosbag_of_a_teaching_run_trains_a_model_with_the_live_sessions_labels() {
+    with_ros(|master| {
+        if Command::new("rosbag").arg("help").stdout(Stdio::null()).stderr(Stdio::null()).status().is_err() {
+            assert!(std::env::var_os("APPL_REQUIRE_ROS").is_none(), "APPL_REQUIRE_ROS is set but rosbag is missing");
+            eprintln!("skipping the rosbag test: rosbag is not installed (Debian: apt-get install rosbag)");
+            return;
+        }
+        let _sim = sim(master, &["--linger"]);
+        let bag = master.dir.join("run.bag");
+        let mut args = vec!["record", "--lz4", "-O", bag.to_str().unwrap(), "__name:=appl_test_record"];
+        args.extend(RECORDED);
+        let mut record = master.spawn("rosbag", &args);
+        record.name = "rosbag record".into();
+        let session = master.dir.join("live-session");
+        let mut teach = master.spawn(appl(), &["ros", "teach", "--out", session.to_str().unwrap(), "--seed", "4"]);
+        teach.name = "appl ros teach".into();
+        teach.wait_for("teach's ready line", Duration::from_secs(60), |l| l.starts_with("ready:"));
+        for topic in RECORDED {
+            wait_until(&format!("rosbag record on {topic}"), Duration::from_secs(30), || {
+                subscribed(master, topic, "appl_test_record")
+            });
+        }
+        let mut joy = master.spawn(python3(), &["-c", JOY]);
+        joy.name = "rospy Joy publisher".into();
+        joy.wait_for("the script's end", Duration::from_secs(90), |l| l == "DONE");
+        std::thread::sleep(Duration::from_millis(300));
+        let _ = Command::new("kill").args(["-INT", &teach.child.id().to_string()]).status();
+        teach.wait_for("teach's last line", Duration::from_secs(60), |l| l.contains(" stopped: "));
+        assert!(teach.child.wait().unwrap().success(), "{}", teach.text());
+        // Ctrl-C: rosbag closes the bag (writes its index) and renames it from .active.
+        record.stop();
+        assert!(bag.is_file(), "no bag\n{}", record.text());
+        let all = format!("{}\n{}\n{}", teach.text(), joy.text(), record.text());
+
+        let out = master.dir.join("from-bag");
+        let train = Command::new(appl())
+            .args(["train", "--from-rosbag", bag.to_str().unwrap(), "--out", out.to_str().unwrap(), "--updates", "20"])
+            .output()
+            .unwrap();
+        let train_out = format!("{}{}", String::from_utf8_lossy(&train.stdout), String::from_utf8_lossy(&train.stderr));
+        assert!(train.status.success(), "appl train --from-rosbag: {train_out}\n{all}");
+        assert!(!train_out.contains("--params"), "θ fell back on --params: {train_out}");
+
+        // The bag's labels are the live session's: the same B presses, the same pause, and the
+        // good half-seconds up to where the two clocks cut the run into windows (the replay's
+        // start at the bag's first message, the live session's at its node's start).
+        let of =
+            |lines: &[serde_json::Value], k: &str| lines.iter().filter(|v| v["kind"] == k).cloned().collect::<Vec<_>>();
+        let bag_lines: Vec<serde_json::Value> = std::fs::read_to_string(out.join("rosbag-samples.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        let live_lines = log_lines(&session);
+        let (bag_labels, live_labels) = (of(&bag_lines, "label"), of(&live_lines, "label"));
+        let count =
+            |labels: &[serde_json::Value], v: Option<&str>| labels.iter().filter(|l| l["value"].as_str() == v).count();
+        let summary = format!(
+            "bag: {} good, {} bad, {} none; live: {} good, {} bad, {} none\n{train_out}\n{all}",
+            count(&bag_labels, Some("good")),
+            count(&bag_labels, Some("bad")),
+            count(&bag_labels, None),
+            count(&live_labels, Some("good")),
+            count(&live_labels, Some("bad")),
+            count(&live_labels, None)
+        );
+        eprintln!("{}", summary.lines().next().unwrap());
+        assert!(count(&live_labels, Some("bad")) >= 3, "{summary}");
+        assert_eq!(count(&bag_labels, Some("bad")), count(&live_labels, Some("bad")), "{summary}");
+        let (bag_good, live_good) = (count(&bag_labels, Some("good")), count(&live_labels, Some("good")));
+        assert!(bag_good >= 20 && bag_good.abs_diff(live_good) <= 3, "{summary}");
+        assert!(count(&bag_labels, None) >= 1 && count(&live_labels, None) >= 1, "{summary}");
+        let pauses = |lines: &[serde_json::Value]| {
+            // Pauses that teaching came back from (the bag goes on recording after the joystick
+            // script ends, so its replay also pauses at the very end).
+            let events = of(lines, "event");
+            let ticks = |what: &str| {
+                events.iter().filter(|e| e["what"] == what).map(|e| e["tick"].as_u64().unwrap()).collect::<Vec<_>>()
+            };
+            let go_on = ticks("go_on");
+            ticks("pause").into_iter().filter(|p| go_on.iter().any(|g| g > p)).count()
+        };
+        assert_eq!((pauses(&bag_lines), pauses(&live_lines)), (1, 1), "{summary}");
+        // θ comes from the recorded dynamic_reconfigure updates: the library sets the live
+        // session applied, not one θ throughout.
+        let names = |labels: &[serde_json::Value]| {
+            labels
+                .iter()
+                .map(|l| l["set_name"].as_str().unwrap().to_string())
+                .collect::<std::collections::BTreeSet<_>>()
+        };
+        let (bag_sets, live_sets) = (names(&bag_labels), names(&live_labels));
+        assert!(
+            bag_sets.len() >= 2 && bag_sets.is_subset(&live_sets),
+            "bag {bag_sets:?}, live {live_sets:?}\n{summary}"
+        );
+        assert!(bag_labels.iter().all(|l| l["set"].is_u64()), "{summary}");
+        assert_eq!(of(&bag_lines, "sample").len(), bag_labels.len());
+
+        // The card says where the data came from; the model drives in the simulator.
+        let card: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("model.json")).unwrap()).unwrap();
+        let labelled = (bag_good + count(&bag_labels, Some("bad"))) as u64;
+        let source = card["worlds"].as_str().unwrap();
+        assert!(source.starts_with("rosbag:") && source.contains("run.bag"), "{source}");
+        assert!(source.ends_with(&format!("({labelled} samples)")), "{source}");
+        assert_eq!(card["progress"]["feedback"].as_u64(), Some(labelled));
+        let run = Command::new(appl())
+            .args(["run", "--policy", out.to_str().unwrap(), "--world", "barn:0", "--runs", "1", "--json"])
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "appl run --policy: {}", String::from_utf8_lossy(&run.stderr));
+        let stdout = String::from_utf8_lossy(&run.stdout);
+        let line: serde_json::Value = serde_json::from_str(stdout.lines().next().unwrap()).unwrap();
+        assert_eq!(
+            (line["world"].as_str(), line["method"].as_str()),
+            (Some("barn:0"), card["name"].as_str()),
+            "{stdout}"
+        );
+        assert!(line["time_s"].as_f64().unwrap() > 0.0, "{stdout}");
+
+        // Bad input is one error naming the file, never a panic.
+        let cut = master.dir.join("cut.bag");
+        let bytes = std::fs::read(&bag).unwrap();
+        std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        let o = Command::new(appl())
+            .args(["train", "--from-rosbag", cut.to_str().unwrap(), "--out", master.dir.join("cut").to_str().unwrap()])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains("cut.bag") && err.contains("truncated"), "{err}");
+        assert!(!err.contains("panicked"), "{err}");
     });
 }

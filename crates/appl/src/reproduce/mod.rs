@@ -352,6 +352,10 @@ impl Study<'_> {
             quiet: false,
             from_samples: None,
             from_session: None,
+            from_rosbag: None,
+            config: None,
+            mode: None,
+            params: None,
             updates: None,
         };
         crate::train::train(&train_args).with_context(|| format!("training {name}"))?;

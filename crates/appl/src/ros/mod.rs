@@ -5,10 +5,13 @@
 //! ([`robot`]: inputs → observation, θ → Reconfigure calls); all three share the configuration
 //! read here and the `appl-ros` crate.
 
+mod bag;
 mod deploy;
 mod robot;
 mod sim;
 mod teach;
+
+pub use bag::train_from_rosbag;
 
 use anyhow::{Context, Result};
 use appl_ros::config::RosConfig;

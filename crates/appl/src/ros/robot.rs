@@ -133,6 +133,14 @@ impl Robot {
         f(&inputs)
     }
 
+    /// The received plan's points (x, y) in its frame, whatever their age (for the dashboard).
+    pub fn plan_points(&self) -> Vec<[f64; 2]> {
+        let plan = self.plans.lock().unwrap_or_else(|e| e.into_inner());
+        plan.as_ref()
+            .map(|(p, _)| p.poses.iter().map(|q| [q.pose.position.x, q.pose.position.y]).collect())
+            .unwrap_or_default()
+    }
+
     /// The observation now, or why there is none.
     pub fn observe(&self, now: Instant) -> Result<Observed, DecideError> {
         let (target, stale) = (&self.target, self.config.stale_after_s);

@@ -4,16 +4,21 @@
 //! per half-second, that the model learns from in the background. The rules are
 //! `appl_ros::teach`'s (windows, modes, the joystick-silence pause); the session log and the
 //! model are appl-teach's, so `appl train --from-session` and `appl run --policy` take a robot
-//! session as they take a browser one.
+//! session as they take a browser one. With `--dashboard ADDR` the teaching page is served
+//! on ADDR in its read-only robot mode (`appl_ros::dashboard` builds the frames,
+//! `appl_teach::server::spawn_dashboard` fans them out; the loop never waits for a tab).
 
 use super::robot::{Failures, Robot};
 use super::{load_config, log, runtime};
 use anyhow::{Context, Result, bail};
-use appl_learn::checkpoint::{MethodHyper, ModelCard, current_ranges};
-use appl_learn::train::{Hyper, Progress};
+use appl_learn::checkpoint::{MethodHyper, ModelCard};
+use appl_learn::train::Hyper;
 use appl_ros::config::RosConfig;
+use appl_ros::dashboard::{DashboardState, RobotView};
+use appl_ros::decide::{DecideError, Observed};
 use appl_ros::msgs::sensor_msgs;
 use appl_ros::teach::{Output, ROBOT_WORLD, RobotTeach, RobotTeachConfig, TICK_S};
+use appl_teach::dashboard::{JoystickInfo, RobotInfo, ScanLayout, Topics, Update};
 use appl_teach::learner::{BackgroundLearner, Learn, teach_hyper};
 use appl_teach::log::{self, Header, LOG_VERSION, SessionLog};
 use appl_teach::protocol::Judgement;
@@ -51,9 +56,18 @@ pub struct TeachArgs {
     /// in progress is labelled and logged and the model saved.
     #[arg(long)]
     pub periods: Option<u64>,
+    /// Serve a read-only dashboard of the session on ADDR (e.g. 127.0.0.1:8080; port 0 picks a
+    /// free one): the teaching page showing the scan around the robot, the plan, the odometry
+    /// trail, the θ applied, the teaching state, the labels, presses, learning and saves. Off
+    /// by default.
+    #[arg(long, value_name = "ADDR")]
+    pub dashboard: Option<std::net::SocketAddr>,
     #[command(flatten)]
     pub learner: crate::commands::LearnerFiles,
 }
+
+/// The dashboard gets a frame every this many ticks (10 Hz).
+const DASHBOARD_EVERY: u64 = (1.0 / (TICK_S * appl_teach::dashboard::FRAME_HZ)) as u64;
 
 /// Set by SIGINT / SIGTERM: the loop finishes the trial, saves and exits.
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -92,33 +106,118 @@ pub fn run(args: &TeachArgs) -> Result<()> {
         joystick: config.joystick.clone(),
         seed: header.seed,
     };
+    let info = args.dashboard.map(|_| dashboard_info(&config, &header, &dir, &log, &hyper, &resume));
     let card = card(&header, hyper);
     let session = RobotTeach::new(cfg, learner, resume).map_err(anyhow::Error::msg)?;
     catch_signals();
-    runtime()?.block_on(teach(args, &config, Teacher { session, log, dir, card, started: Instant::now() }))
+    runtime()?.block_on(async move {
+        let dash = match (args.dashboard, info) {
+            (Some(addr), Some(info)) => Some(Dash::serve(addr, info, &config.joystick.topic).await?),
+            _ => None,
+        };
+        teach(args, &config, Teacher { session, log, dir, card, started: Instant::now(), dash }).await
+    })
+}
+
+/// What every dashboard tab is told once.
+fn dashboard_info(
+    config: &RosConfig,
+    header: &Header,
+    dir: &Path,
+    log: &SessionLog,
+    hyper: &Hyper,
+    resume: &Resume,
+) -> RobotInfo {
+    let laser = appl_sim::LaserConfig::default();
+    let footprint = appl_sim::JackalConfig::default().footprint();
+    RobotInfo {
+        robot: true,
+        world: ROBOT_WORLD.into(),
+        node: format!("/{}", config.node("appl_teach")),
+        method: header.method,
+        mode: header.mode,
+        explore_rate: header.explore_rate,
+        dir: dir.display().to_string(),
+        log: log.path().display().to_string(),
+        params: appl_nav::params::PARAMS.iter().map(|p| p.name).collect(),
+        library: header.library.clone(),
+        footprint: footprint.boxes().iter().map(|b| [b.center[0], b.center[1], b.half[0], b.half[1]]).collect(),
+        scan: ScanLayout {
+            beams: laser.beams,
+            angle_min: laser.min_angle,
+            angle_max: laser.max_angle,
+            range_max: laser.range_max,
+            clip: hyper.normalization.range_clip_m as f64,
+            mount: [laser.mount.x, laser.mount.y, laser.mount.yaw],
+        },
+        topics: Topics {
+            scan: config.topics.scan.clone(),
+            plan: config.topics.plan.clone(),
+            odometry: config.topics.odometry.clone(),
+        },
+        joystick: JoystickInfo {
+            topic: config.joystick.topic.clone(),
+            good: config.joystick.good,
+            bad: config.joystick.bad,
+            next_trial: config.joystick.next_trial,
+            timeout_s: config.joystick.timeout_s,
+        },
+        frame_hz: appl_teach::dashboard::FRAME_HZ,
+        trials: resume.trials.clone(),
+        deploys: Vec::new(),
+    }
+}
+
+/// The dashboard: its state and the handle its frames go out through.
+struct Dash {
+    state: DashboardState,
+    out: appl_teach::server::Dashboard,
+}
+
+impl Dash {
+    /// Binds `addr` and serves the page on this runtime's workers.
+    async fn serve(addr: std::net::SocketAddr, info: RobotInfo, joy_topic: &str) -> Result<Dash> {
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .with_context(|| format!("--dashboard {addr}: cannot listen there"))?;
+        let bound = listener.local_addr()?;
+        if !bound.ip().is_loopback() {
+            log(&format!(
+                "warning: the dashboard listens on {} — anyone who can reach this machine can watch the session (read-only)",
+                bound.ip()
+            ));
+        }
+        let (out, app) = appl_teach::server::spawn_dashboard(info);
+        tokio::spawn(async move {
+            if let Err(e) = appl_teach::server::serve(listener, app).await {
+                log(&format!("the dashboard stopped: {e}"));
+            }
+        });
+        log(&format!("dashboard: http://{bound}/ (read-only)"));
+        Ok(Dash { state: DashboardState::new(joy_topic), out })
+    }
+
+    fn frame(&mut self, session: &mut RobotTeach, robot: &Robot, observed: &Result<Observed, DecideError>, time: f64) {
+        let plan = robot.plan_points();
+        let error = observed.as_ref().err().map(|e| e.to_string());
+        let view = RobotView { observed: observed.as_ref().map_err(|_| error.as_deref().unwrap_or("")), plan: &plan };
+        let frame = self.state.frame(session, view, time);
+        self.out.publish(Update::Frame(Box::new(frame)));
+    }
 }
 
 fn card(header: &Header, hyper: Hyper) -> ModelCard {
     ModelCard {
-        format: String::new(),
-        name: format!("{}-teach", header.method),
-        method: header.method,
-        library: header.library.clone(),
-        param_ranges: current_ranges(),
-        hyper: MethodHyper::Apple(hyper),
         seed: header.seed,
-        threads: 1,
-        budget: 0,
         worlds: ROBOT_WORLD.into(),
-        tier: appl_nav::move_base::NavConfig::default().tier,
         physics: header.physics,
-        progress: Progress::default(),
-        wall_s: 0.0,
-        code_version: format!("{} ({})", env!("CARGO_PKG_VERSION"), env!("APPL_GIT_REV")),
-        weights: String::new(),
-        weights_bytes: 0,
-        weights_fnv1a: String::new(),
-        resume: None,
+        ..ModelCard::new(
+            format!("{}-teach", header.method),
+            header.method,
+            header.library.clone(),
+            MethodHyper::Apple(hyper),
+            crate::code_version(),
+        )
     }
 }
 
@@ -129,6 +228,7 @@ struct Teacher {
     dir: PathBuf,
     card: ModelCard,
     started: Instant,
+    dash: Option<Dash>,
 }
 
 impl Teacher {
@@ -143,11 +243,20 @@ impl Teacher {
         let mut card = self.card.clone();
         card.wall_s = self.started.elapsed().as_secs_f64();
         card.progress.episodes = self.session.trials().len() as u64;
-        match self.session.learner().save(&file, card) {
+        let result = match self.session.learner().map(|l| l.save(&file, card)) {
+            Some(r) => r,
+            None => Err("the session has no learner".to_string()),
+        };
+        match &result {
             Ok(()) => log(&format!("saved {}", file.display())),
             Err(e) => log(&format!("saving the model: {e}")),
         }
         let _ = self.log.sync();
+        if let Some(d) = &mut self.dash {
+            let time = self.started.elapsed().as_secs_f64();
+            let save = d.state.saved(time, file.display().to_string(), result.err());
+            d.out.publish(Update::Saved(save));
+        }
     }
 }
 
@@ -303,14 +412,24 @@ async fn teach(args: &TeachArgs, config: &RosConfig, mut t: Teacher) -> Result<(
         let refs: Vec<&[i32]> = messages.iter().map(Vec::as_slice).collect();
         let outputs = t.session.step(observed.as_ref().map_err(|e| e.to_string()), &refs);
         for o in outputs {
+            if let Some(d) = &mut t.dash {
+                d.state.observe(&o, time);
+            }
             match o {
                 Output::Apply(theta) => {
                     let failed = robot.apply(&theta).await?;
                     if failed.is_empty() {
                         failures.clear(time);
                         log(&format!("t={time:.2} applied θ {} {}", theta.name, theta.describe()));
+                        if let Some(d) = &mut t.dash {
+                            d.state.applied(&t.session, time);
+                        }
                     } else {
                         t.session.apply_failed();
+                        if let Some(d) = &mut t.dash {
+                            let all: Vec<String> = failed.iter().map(|(s, e)| format!("{s}: {e}")).collect();
+                            d.state.apply_failed(all.join("; "));
+                        }
                         for (service, e) in failed {
                             failures.fail(&service, format!("t={time:.2} {e}; the half-second gets no label"));
                         }
@@ -337,12 +456,27 @@ async fn teach(args: &TeachArgs, config: &RosConfig, mut t: Teacher) -> Result<(
                 Output::Session(e) => record(&mut t, &e, time),
             }
         }
+        if ticks.is_multiple_of(DASHBOARD_EVERY)
+            && let Some(d) = &mut t.dash
+        {
+            d.frame(&mut t.session, &robot, &observed, time);
+        }
     }
     let time = robot.time(Instant::now());
     for o in t.session.finish() {
+        if let Some(d) = &mut t.dash {
+            d.state.observe(&o, time);
+        }
         if let Output::Session(e) = o {
             record(&mut t, &e, time);
         }
+    }
+    if let Some(d) = &mut t.dash {
+        d.state.stopped();
+        let observed = robot.observe(Instant::now());
+        d.frame(&mut t.session, &robot, &observed, time);
+        // The last frame and save reach the open tabs before the process ends.
+        tokio::time::sleep(Duration::from_millis(500)).await;
     }
     let (good, bad) = t.session.label_totals();
     log(&format!("t={time:.2} stopped: {} labels ({bad} bad) in {}", good + bad, t.dir.display()));
@@ -354,6 +488,17 @@ async fn teach(args: &TeachArgs, config: &RosConfig, mut t: Teacher) -> Result<(
 fn record(t: &mut Teacher, e: &Event, time: f64) {
     if let Err(err) = t.log.record(e) {
         log(&format!("the session log cannot be written: {err}"));
+    }
+    if let Some(d) = &t.dash {
+        match e {
+            Event::Label(l) => {
+                d.out.publish(Update::Label(l.clone()));
+            }
+            Event::Trial(tr) => {
+                d.out.publish(Update::Trial(tr.clone()));
+            }
+            _ => {}
+        }
     }
     match e {
         Event::Label(l) => log(&format!(

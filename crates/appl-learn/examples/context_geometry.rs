@@ -3,8 +3,8 @@
 //! distributions:
 //! `cargo run --release -p appl-learn --example context_geometry -- [WORLDS] > g.csv`
 //! (default: every fifth training world).
-use appl_learn::appli_train::{AppliHyper, plan_ahead};
-use appl_learn::context::Geometry;
+use appl_learn::baselines::appli::context::Geometry;
+use appl_learn::baselines::appli::train::{AppliHyper, plan_ahead};
 use appl_nav::move_base::NavConfig;
 use appl_nav::navigator::{Drive, Navigator};
 use appl_nav::params::ParamSet;

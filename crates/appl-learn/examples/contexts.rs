@@ -1,6 +1,6 @@
 //! How often each APPLI context holds while Default DWA drives some BARN training worlds:
 //! `cargo run --release -p appl-learn --example contexts -- [WORLDS] [THREADS]`.
-use appl_learn::appli_train::{AppliHyper, collect_contexts};
+use appl_learn::baselines::appli::train::{AppliHyper, collect_contexts};
 use std::ops::ControlFlow;
 
 fn main() {

@@ -1,10 +1,10 @@
 //! Where a discrete APPLE update's time goes on candle's autodiff path (forward, backward,
 //! Adam), one thread; `update_speed` times the hand-written update against it.
 //! `RAYON_NUM_THREADS=1 cargo run --release -p appl-learn --example nn_speed`
+use appl_learn::apple::discrete::DiscreteApple;
+use appl_learn::apple::head::Head;
 use appl_learn::dataset::Batch;
-use appl_learn::discrete::DiscreteApple;
 use appl_learn::feedback::{FeedbackScale, Levels};
-use appl_learn::head::Head;
 use appl_learn::observation::OBS_DIM;
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
@@ -60,7 +60,7 @@ fn adam_alone() {
     let loss = w.as_tensor().sqr().unwrap().sum_all().unwrap();
     let grads = loss.backward().unwrap();
     let p = candle_nn::ParamsAdamW { weight_decay: 0.0, ..Default::default() };
-    let mut ours = appl_learn::optim::Adam::new(vec![w.clone()], p.clone()).unwrap();
+    let mut ours = appl_learn::nn::optim::Adam::new(vec![w.clone()], p.clone()).unwrap();
     let mut theirs = candle_nn::AdamW::new(vec![w.clone()], p).unwrap();
     let t = Instant::now();
     for _ in 0..200 {

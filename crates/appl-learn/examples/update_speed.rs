@@ -5,11 +5,11 @@
 //! pass and the spread are printed.
 //!
 //! `RAYON_NUM_THREADS=1 cargo run --release -p appl-learn --example update_speed -- [seconds] [repeats] [disc,cont,td3] [fast-only]`
+use appl_learn::baselines::applr::td3::{Td3, Td3Batch, Td3Config};
 use appl_learn::dataset::Batch;
 use appl_learn::feedback::Levels;
 use appl_learn::observation::OBS_DIM;
 use appl_learn::policy::{Learner, Method};
-use appl_learn::td3::{Td3, Td3Batch, Td3Config};
 use appl_learn::train::Hyper;
 use rand::{Rng, SeedableRng};
 use std::time::Instant;

@@ -4,13 +4,13 @@
 //! temporary name and renamed, weights first; the JSON records the weights' length and FNV-1a
 //! hash, so a truncated, corrupt or mismatched pair is refused with a clear error.
 
-use crate::appli::{AppliPolicy, Classifier};
-use crate::appli_train::AppliHyper;
-use crate::applr::{ApplrHyper, ApplrPolicy};
-use crate::context::Context;
-use crate::nets::Vars;
+use crate::baselines::appli::context::Context;
+use crate::baselines::appli::train::AppliHyper;
+use crate::baselines::appli::{AppliPolicy, Classifier};
+use crate::baselines::applr::td3::Td3;
+use crate::baselines::applr::{ApplrHyper, ApplrPolicy};
+use crate::nn::nets::Vars;
 use crate::policy::{Deployed, Learner, Method, Policy};
-use crate::td3::Td3;
 use crate::train::{Hyper, Progress};
 use appl_nav::params::{PARAMS, ParamSet};
 use serde::{Deserialize, Serialize};

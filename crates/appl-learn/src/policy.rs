@@ -1,13 +1,13 @@
 //! The methods, the two APPLE learners behind one type, every method's frozen policy, and the
 //! map between a policy's action and the θ the planner receives.
 
-use crate::appli::AppliPolicy;
-use crate::applr::ApplrPolicy;
-use crate::continuous::{ContinuousApple, ContinuousPolicy, ContinuousRates};
+use crate::apple::continuous::{ContinuousApple, ContinuousPolicy, ContinuousRates};
+use crate::apple::discrete::{DiscreteApple, DiscretePolicy};
+use crate::apple::head::Head;
+use crate::baselines::appli::AppliPolicy;
+use crate::baselines::applr::ApplrPolicy;
 use crate::dataset::{Action, Batch};
-use crate::discrete::{DiscreteApple, DiscretePolicy};
-use crate::head::Head;
-use crate::nets::Vars;
+use crate::nn::nets::Vars;
 use crate::observation::{Normalization, OBS_DIM};
 use appl_nav::navigator::NavObservation;
 use appl_nav::params::{DIM, PARAMS, ParamSet};
@@ -135,14 +135,14 @@ impl Learner {
         }
     }
 
-    fn optimizers(&self) -> Vec<(&'static str, &crate::optim::Adam)> {
+    fn optimizers(&self) -> Vec<(&'static str, &crate::nn::optim::Adam)> {
         match self {
             Learner::Discrete(d) => d.optimizers(),
             Learner::Continuous(c) => c.optimizers(),
         }
     }
 
-    fn optimizers_mut(&mut self) -> Vec<(&'static str, &mut crate::optim::Adam)> {
+    fn optimizers_mut(&mut self) -> Vec<(&'static str, &mut crate::nn::optim::Adam)> {
         match self {
             Learner::Discrete(d) => d.optimizers_mut(),
             Learner::Continuous(c) => c.optimizers_mut(),

@@ -15,10 +15,10 @@
 //! seed with those θ (an episode is a function of its seed and its θ), rather than storing the
 //! simulator and the navigation stack.
 
-use crate::continuous::ContinuousRates;
+use crate::apple::continuous::ContinuousRates;
+use crate::apple::head::Head;
 use crate::dataset::{Dataset, Sample};
 use crate::feedback::{FeedbackScale, FeedbackSource, Levels, Moment, Oracle, OracleConfig};
-use crate::head::Head;
 use crate::observation::{BEAMS, Normalization};
 use crate::policy::{Explore, Learner, LearnerState, Method, Policy, UpdateStats};
 use appl_nav::move_base::NavConfig;

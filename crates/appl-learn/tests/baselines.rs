@@ -2,8 +2,8 @@
 //! separable synthetic set (and its confidence off that set), TD3 on a small control task
 //! whose optimal policy is known in closed form.
 
-use appl_learn::appli::{CENTRAL_BEAMS, Classifier, ClassifierConfig, central_features};
-use appl_learn::td3::{NStep, Replay, Td3, Td3Config};
+use appl_learn::baselines::appli::{CENTRAL_BEAMS, Classifier, ClassifierConfig, central_features};
+use appl_learn::baselines::applr::td3::{NStep, Replay, Td3, Td3Config};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -120,8 +120,8 @@ fn td3_finds_the_known_optimum_of_a_reaching_task() {
 
 #[test]
 fn appli_refuses_to_fit_with_an_empty_context_class() {
-    use appl_learn::appli_train::{AppliHyper, ContextSample, fit_classifier};
-    use appl_learn::context::Context;
+    use appl_learn::baselines::appli::context::Context;
+    use appl_learn::baselines::appli::train::{AppliHyper, ContextSample, fit_classifier};
     let hyper = AppliHyper { epochs: 1, ..AppliHyper::default() };
     let samples: Vec<ContextSample> = [Context::Curve, Context::OpenSpace, Context::NarrowEntrance]
         .iter()
@@ -138,7 +138,7 @@ fn tiny_worlds() -> std::sync::Arc<Vec<appl_world::World>> {
 
 #[test]
 fn an_applr_run_is_a_function_of_its_seed_and_thread_count() {
-    use appl_learn::applr::{ApplrHyper, ApplrSpec, ApplrStart, train_applr};
+    use appl_learn::baselines::applr::{ApplrHyper, ApplrSpec, ApplrStart, train_applr};
     let mut hyper = ApplrHyper { warmup_steps: 12, round_steps: 6, ..ApplrHyper::default() };
     hyper.td3.hidden = vec![16, 16];
     hyper.td3.batch_size = 8;
@@ -177,7 +177,7 @@ fn an_applr_run_is_a_function_of_its_seed_and_thread_count() {
 
 #[test]
 fn appli_collection_does_not_depend_on_the_thread_count() {
-    use appl_learn::appli_train::{AppliHyper, collect_contexts};
+    use appl_learn::baselines::appli::train::{AppliHyper, collect_contexts};
     let go = |threads| {
         collect_contexts(
             &AppliHyper::default(),
@@ -201,8 +201,8 @@ fn appli_collection_does_not_depend_on_the_thread_count() {
 
 #[test]
 fn an_applr_run_stopped_at_a_round_and_resumed_ends_with_the_same_weights() {
-    use appl_learn::applr::{ApplrHyper, ApplrSpec, ApplrStart, ApplrState, train_applr};
-    use appl_learn::td3::Transition;
+    use appl_learn::baselines::applr::td3::Transition;
+    use appl_learn::baselines::applr::{ApplrHyper, ApplrSpec, ApplrStart, ApplrState, train_applr};
     let mut hyper = ApplrHyper { warmup_steps: 12, round_steps: 6, ..ApplrHyper::default() };
     hyper.td3.hidden = vec![16, 16];
     hyper.td3.batch_size = 8;
@@ -216,7 +216,7 @@ fn an_applr_run_stopped_at_a_round_and_resumed_ends_with_the_same_weights() {
         seed: 5,
         threads: 2,
     };
-    let weights = |a: &appl_learn::td3::Td3| -> Vec<Vec<f32>> {
+    let weights = |a: &appl_learn::baselines::applr::td3::Td3| -> Vec<Vec<f32>> {
         a.vars.named.iter().map(|(_, v)| v.as_tensor().flatten_all().unwrap().to_vec1().unwrap()).collect()
     };
     // Stops after round `stop` (never, if 0) or goes on from `from`; returns the final agent and

@@ -1,11 +1,11 @@
 //! Tests that check the method, not the plumbing: each learner solves a problem whose answer
 //! is known. Train in release mode (`cargo test --release`).
 
-use appl_learn::continuous::{ContinuousApple, ContinuousRates};
+use appl_learn::apple::continuous::{ContinuousApple, ContinuousRates};
+use appl_learn::apple::discrete::DiscreteApple;
+use appl_learn::apple::head::Head;
 use appl_learn::dataset::Batch;
-use appl_learn::discrete::DiscreteApple;
 use appl_learn::feedback::{FeedbackScale, Levels};
-use appl_learn::head::Head;
 use appl_learn::observation::OBS_DIM;
 use appl_nav::params::DIM;
 use rand::{Rng, SeedableRng};

@@ -409,7 +409,7 @@ fn a_continuous_run_to_half_the_budget_continued_to_the_whole_equals_one_run() {
     assert_eq!(weights(&continued), weights(&whole));
 }
 
-fn restored(spec: &TrainSpec, s: &Stopped) -> appl_learn::continuous::ContinuousApple {
+fn restored(spec: &TrainSpec, s: &Stopped) -> appl_learn::apple::continuous::ContinuousApple {
     let mut l = spec.hyper.learner(spec.library.len(), spec.seed).unwrap();
     l.restore(&s.learner).unwrap();
     match l {

@@ -9,7 +9,7 @@
 
 use crate::error::FieldError;
 use appl_episodes::{Episode, run_seed, status_name};
-use appl_learn::applr::ApplrHyper;
+use appl_learn::baselines::applr::ApplrHyper;
 use appl_learn::feedback::{FeedbackScale, FeedbackSource, Levels, Moment, Oracle, OracleConfig};
 use appl_learn::observation::{BEAMS, Normalization, OBS_DIM};
 use appl_learn::policy::theta_from_box;

@@ -7,8 +7,10 @@ use crate::train::{
     RecordChunks, Saver, TrainArgs, budget, exact_round, new_card, progress_bar, same_physics, same_tier, thread_count,
 };
 use anyhow::{Context, Result, bail};
-use appl_learn::appli_train::{AppliEpoch, AppliHyper, collect_contexts, fit_classifier};
-use appl_learn::applr::{ApplrHyper, ApplrRound, ApplrSpec, ApplrStart, ApplrState, train_applr as applr_loop};
+use appl_learn::baselines::appli::train::{AppliEpoch, AppliHyper, collect_contexts, fit_classifier};
+use appl_learn::baselines::applr::{
+    ApplrHyper, ApplrRound, ApplrSpec, ApplrStart, ApplrState, train_applr as applr_loop,
+};
 use appl_learn::checkpoint::{self, MethodHyper, Model, appli_class_sets};
 use appl_learn::policy::Method;
 use appl_learn::train::Progress;
@@ -91,7 +93,7 @@ pub fn train_appli(args: &TrainArgs) -> Result<()> {
     let library = args.learner.library()?;
     let hyper = args.learner.hyper(AppliHyper::default(), AppliHyper::validate)?;
     appli_class_sets(&library, hyper.context_rule.classes()).map_err(anyhow::Error::msg).context("--library")?;
-    let classes = appl_learn::appli::class_names(hyper.context_rule.classes());
+    let classes = appl_learn::baselines::appli::class_names(hyper.context_rule.classes());
     let worlds = args.world.parse::<WorldSpec>()?.load()?;
     let nav = args.stack.nav()?;
     let sim = args.stack.sim();
@@ -239,7 +241,7 @@ enum ApplrResume {
     Counters(Progress),
     Exact {
         state: ApplrState,
-        files: checkpoint::ResumeFiles<appl_learn::td3::Transition>,
+        files: checkpoint::ResumeFiles<appl_learn::baselines::applr::td3::Transition>,
         chunks: Vec<checkpoint::FileRef>,
     },
 }

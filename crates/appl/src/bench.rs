@@ -163,8 +163,8 @@ fn update_rate(method: appl_learn::Method, repeats: usize, seconds: f64) -> Resu
 
 /// APPLR's TD3 updates per second (its default networks and batch) on random transitions.
 fn td3_update_rate(repeats: usize, seconds: f64) -> Result<UpdateRate> {
-    use appl_learn::applr::{APPLR_OBS_DIM, ApplrHyper};
-    use appl_learn::td3::Td3Batch;
+    use appl_learn::baselines::applr::td3::Td3Batch;
+    use appl_learn::baselines::applr::{APPLR_OBS_DIM, ApplrHyper};
     use rand::Rng;
     let hyper = ApplrHyper::default();
     let mut agent = hyper.agent(0)?;
@@ -222,7 +222,7 @@ fn train_rate(
 
 /// End-to-end APPLR training throughput (TD3 past its warm-up), environment steps per second.
 fn applr_train_rate(sim: &SimConfig, nav: &NavConfig, threads: usize, budget: u64) -> Result<f64> {
-    use appl_learn::applr::{ApplrHyper, ApplrSpec, train_applr};
+    use appl_learn::baselines::applr::{ApplrHyper, ApplrSpec, train_applr};
     let mut hyper = ApplrHyper::default();
     // Timing the learner needs updates from the start: no random warm-up beyond one batch.
     hyper.warmup_steps = hyper.td3.batch_size as u64;
@@ -238,7 +238,7 @@ fn applr_train_rate(sim: &SimConfig, nav: &NavConfig, threads: usize, budget: u6
     };
     let mut agent = spec.hyper.agent(0)?;
     let t0 = Instant::now();
-    let p = train_applr(&spec, &mut agent, appl_learn::applr::ApplrStart::Fresh, &mut |_: &_| {
+    let p = train_applr(&spec, &mut agent, appl_learn::baselines::applr::ApplrStart::Fresh, &mut |_: &_| {
         std::ops::ControlFlow::Continue(())
     })?;
     Ok(p.feedback as f64 / t0.elapsed().as_secs_f64())

@@ -199,7 +199,7 @@ impl Saver {
         &mut self,
         progress: &Progress,
         wall_s: f64,
-        vars: &appl_learn::nets::Vars,
+        vars: &appl_learn::nn::nets::Vars,
         new_records: &[T],
         chunks: &mut RecordChunks<T>,
         state: impl FnOnce() -> Result<(LearnerState, serde_json::Value)>,

@@ -1,4 +1,4 @@
-//! Hand-written forward and backward passes of the ReLU MLPs of [`crate::nets::Mlp`], on plain
+//! Hand-written forward and backward passes of the ReLU MLPs of [`crate::nn::nets::Mlp`], on plain
 //! f32 buffers that are reused from update to update.
 //!
 //! candle's autodiff builds every update from a few dozen whole-tensor operations, each with a
@@ -8,11 +8,11 @@
 //! products on the same `gemm` kernels candle's matmul calls, one thread. The forward pass
 //! computes `a·Wᵀ` into a column-major buffer (gemm then need not repack W, about twice as fast
 //! on 512-wide layers) and transposes back while adding `b` and applying ReLU; it is
-//! bit-identical to [`crate::nets::Mlp::forward`] (tested), and the backward pass agrees with
+//! bit-identical to [`crate::nn::nets::Mlp::forward`] (tested), and the backward pass agrees with
 //! candle's autodiff to rounding (each learner tests its update against the autodiff reference).
 
-use crate::nets::Mlp;
-use crate::simd::multiversion;
+use crate::nn::nets::Mlp;
+use crate::nn::simd::multiversion;
 use candle_core::{CpuStorage, Layout, Result, Storage, StorageRef};
 use std::ops::Range;
 
@@ -286,7 +286,7 @@ pub(crate) fn backward_flops(sizes: &[usize], rows: usize, params: bool, input_c
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nets::Vars;
+    use crate::nn::nets::Vars;
     use candle_core::{Device, Tensor};
     use rand::{Rng, SeedableRng};
 

@@ -2,12 +2,12 @@
 //! (a DQN-like head), and the policy picks argmax_k E[F_φ(x)_k], with ε-greedy exploration while
 //! learning.
 
+use crate::apple::head::Head;
 use crate::dataset::Batch;
-use crate::dense::{self, InputGrad, Params, Tape};
-use crate::head::Head;
-use crate::nets::{Mlp, Vars, matrix};
+use crate::nn::dense::{self, InputGrad, Params, Tape};
+use crate::nn::nets::{Mlp, Vars, matrix};
+use crate::nn::optim::Adam;
 use crate::observation::OBS_DIM;
-use crate::optim::Adam;
 use candle_core::{Device, Result, Tensor};
 use candle_nn::{Optimizer, ParamsAdamW};
 use rand::Rng;

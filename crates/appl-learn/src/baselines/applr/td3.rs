@@ -9,12 +9,12 @@
 //! Actions live in [−1, 1]^d (tanh output); the caller maps them to its box. Everything here is
 //! plain computation on flat buffers; nothing knows about robots.
 
-use crate::continuous::concat_columns;
-use crate::dense::{self, InputGrad, Params, Tape};
-use crate::discrete::adam;
-use crate::nets::{Mlp, Vars, matrix};
-use crate::optim::Adam;
-use crate::simd::multiversion;
+use crate::apple::continuous::concat_columns;
+use crate::apple::discrete::adam;
+use crate::nn::dense::{self, InputGrad, Params, Tape};
+use crate::nn::nets::{Mlp, Vars, matrix};
+use crate::nn::optim::Adam;
+use crate::nn::simd::multiversion;
 use candle_core::{CpuStorage, InplaceOp1, Layout, Result, Tensor};
 use candle_nn::Optimizer;
 use rand::Rng;
@@ -689,7 +689,7 @@ mod tests {
 
     #[test]
     fn the_hand_written_update_follows_the_autodiff_reference() {
-        use crate::discrete::tests::weight_gap;
+        use crate::apple::discrete::tests::weight_gap;
         use rand::SeedableRng;
         let config = Td3Config {
             hidden: vec![32, 24],

@@ -1,7 +1,7 @@
 //! APPLR (Xu, Liu, Xiao, Wang, Stone, "APPLR: Adaptive Planner Parameter Learning from
 //! Reinforcement", ICRA 2021): reinforcement learning in parameter space. The agent's action is
 //! θ itself (the paper's box), held for one RL step = 1 s of driving, and it learns by trial and
-//! error with TD3 ([`crate::td3`]) from
+//! error with TD3 ([`self::td3`]) from
 //!
 //!   r_t = progress_reward · Δy  (+ success_reward when the goal is reached)
 //!                               (+ failure_reward when the time limit runs out or the robot collides)
@@ -17,8 +17,10 @@
 //! while the learner, concurrently, makes the updates due; transitions merge in collector order,
 //! so a run is a function of (spec, seed, thread count).
 
+pub mod td3;
+
+use self::td3::{NStep, Replay, Td3, Td3Actor, Td3Config, Td3Stats};
 use crate::policy::{box_from_theta, theta_from_box};
-use crate::td3::{NStep, Replay, Td3, Td3Actor, Td3Config, Td3Stats};
 use crate::train::{Progress, TrainError};
 use appl_nav::move_base::NavConfig;
 use appl_nav::navigator::{Drive, NavObservation, Navigator, Planner};
@@ -238,7 +240,7 @@ pub enum ApplrStart<'a> {
     /// replay buffer's in the order they were pushed).
     Exact {
         state: ApplrState,
-        transitions: &'a mut dyn Iterator<Item = Result<crate::td3::Transition, String>>,
+        transitions: &'a mut dyn Iterator<Item = Result<self::td3::Transition, String>>,
     },
 }
 
@@ -247,13 +249,13 @@ pub struct ApplrView<'a> {
     pub round: &'a ApplrRound,
     pub agent: &'a Td3,
     /// The transitions this round added to the replay buffer, in order.
-    pub new_transitions: &'a [crate::td3::Transition],
+    pub new_transitions: &'a [self::td3::Transition],
     pub state: &'a ApplrState,
 }
 
 #[derive(Default)]
 struct Collected {
-    transitions: Vec<crate::td3::Transition>,
+    transitions: Vec<self::td3::Transition>,
     steps: u64,
     reward: f64,
     episodes: u64,
@@ -320,11 +322,7 @@ impl Collector {
 
     /// One step with box action `a`: the transitions it completes, its reward, and whether the
     /// episode ended.
-    fn step(
-        &mut self,
-        spec: &ApplrSpec,
-        a: [f32; DIM],
-    ) -> Result<(Vec<crate::td3::Transition>, f64, bool), TrainError> {
+    fn step(&mut self, spec: &ApplrSpec, a: [f32; DIM]) -> Result<(Vec<self::td3::Transition>, f64, bool), TrainError> {
         let h = &spec.hyper;
         let drive = self.drive.as_mut().expect("an episode in flight");
         // The observation the action was chosen from (the collector computed the same).

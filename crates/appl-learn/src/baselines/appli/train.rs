@@ -1,6 +1,6 @@
 //! Training APPLI in simulation: the Default planner drives the training worlds, the context
-//! rule ([`crate::context`]) labels the scans where a person would have stepped in, and the
-//! evidential classifier ([`crate::appli`]) learns to recognise those contexts from the scan.
+//! rule ([`crate::baselines::appli::context`]) labels the scans where a person would have stepped in, and the
+//! evidential classifier ([`crate::baselines::appli`]) learns to recognise those contexts from the scan.
 //!
 //! Episode `e` drives world `e mod n` with its own seed; episodes run `threads` at a time and
 //! their labelled scans are merged in episode order, so the data (and the model) are a function
@@ -8,8 +8,8 @@
 //! training list is ≡ `holdout_every − 1` (mod `holdout_every`) are held out: their scans are
 //! never trained on and measure the classifier's accuracy on unseen places.
 
-use crate::appli::{Augment, CENTRAL_BEAMS, Classifier, ClassifierConfig, central_features, fill_and_clip};
-use crate::context::{Context, ContextRule};
+use crate::baselines::appli::context::{Context, ContextRule};
+use crate::baselines::appli::{Augment, CENTRAL_BEAMS, Classifier, ClassifierConfig, central_features, fill_and_clip};
 use crate::train::TrainError;
 use appl_nav::move_base::NavConfig;
 use appl_nav::navigator::{Drive, Navigator};

@@ -13,11 +13,14 @@
 //!
 //! Deployment: confidence < 0.8 → the default set, else the predicted context's set.
 
-use crate::context::Context;
-use crate::discrete::adam;
-use crate::nets::{Vars, matrix};
-use crate::optim::Adam;
-use crate::special::{digamma_t, ln_gamma_t};
+pub mod context;
+pub mod train;
+
+use self::context::Context;
+use crate::apple::discrete::adam;
+use crate::nn::nets::{Vars, matrix};
+use crate::nn::optim::Adam;
+use crate::nn::special::{digamma_t, ln_gamma_t};
 use candle_core::{D, Device, Result, Tensor, Var};
 use candle_nn::Optimizer;
 use rand::Rng;

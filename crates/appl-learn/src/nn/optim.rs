@@ -5,7 +5,7 @@
 //! arithmetic, in the same f32 order, in one loop over plain buffers (moments kept beside the
 //! optimiser), so its steps equal candle's bit for bit (tested against `candle_nn::AdamW`).
 
-use crate::simd::multiversion;
+use crate::nn::simd::multiversion;
 use candle_core::backprop::GradStore;
 use candle_core::{CpuStorage, InplaceOp1, Layout, Result, Var};
 use candle_nn::{Optimizer, ParamsAdamW};

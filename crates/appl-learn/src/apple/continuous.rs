@@ -8,13 +8,13 @@
 //!
 //! θ lives in box coordinates a ∈ [−1, 1]^8; `appl_nav::params` maps it to the paper's ranges.
 
+use crate::apple::discrete::adam;
+use crate::apple::head::Head;
 use crate::dataset::Batch;
-use crate::dense::{self, InputGrad, Params, Tape};
-use crate::discrete::adam;
-use crate::head::Head;
-use crate::nets::{Mlp, Vars, matrix};
+use crate::nn::dense::{self, InputGrad, Params, Tape};
+use crate::nn::nets::{Mlp, Vars, matrix};
+use crate::nn::optim::Adam;
 use crate::observation::OBS_DIM;
-use crate::optim::Adam;
 use appl_nav::params::DIM;
 use candle_core::{D, Device, Result, Tensor, Var};
 use candle_nn::Optimizer;
@@ -367,8 +367,8 @@ impl ContinuousPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::apple::discrete::tests::weight_gap;
     use crate::dataset::random_batch;
-    use crate::discrete::tests::weight_gap;
     use crate::feedback::{FeedbackScale, Levels};
     use rand::SeedableRng;
 

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Issue 20 item 2: discrete and continuous APPLE at L = 2, 3, 5 feedback levels under each bin
+# scheme (equal over [0, 2] m/s, quantile, equal over [0, v_top]), 20 000 signals, seed 0, on
+# barn:train with the Jackal physics in the faithful tier (as the published models), each
+# evaluated on barn:test × 10 runs (continuous APPLE deployed by sampling, as in the study) and
+# compared with Default (θ1) on the same runs: docs/results/jackal/pieces/theta1/barn-25*.jsonl.
+# Order: what decides the paper's level claims first (discrete, equal vs quantile), then the
+# continuous models, then equal-top (for θ1…θ7 v_top = 1.91, so its edges are within 4.5 % of
+# equal's). Discrete L = 3 with equal bins is issue 22's published model, shared with
+# docs/results/jackal/remeasure.sh. Every step resumes: training continues its checkpoint, an
+# evaluation is appended world by world and renamed once its 500 runs are in.
+#   docs/results/bins/run.sh [THREADS]          (APPL=path/to/appl pins the binary)
+set -euo pipefail
+threads=${1:-2}
+cd "$(dirname "$0")/../../.."
+appl=${APPL:-./target/release/appl}
+dir=docs/results/bins
+jackal=docs/results/jackal
+runs=10
+train() { # OUT METHOD LEVELS BINS
+  local out=$1 resume=()
+  if [ -f "$out/model.json" ]; then
+    grep -q '"feedback": 20000,' "$out/model.json" && return 0
+    resume=(--resume)
+  fi
+  "$appl" train --method "$2" --levels "$3" --bins "$4" --feedback 20000 --seed 0 --threads "$threads" \
+    --world barn:train --physics jackal --tier faithful --quiet --out "$out" "${resume[@]}"
+}
+evaluate() { # MODEL FILE [ARGS…]
+  local model=$1 file=$2
+  shift 2
+  [ -f "$file" ] && return 0
+  local part=$file.part
+  touch "$part"
+  local whole=$(( $(wc -l < "$part") / runs ))
+  head -n $((whole * runs)) "$part" > "$part.tmp" && mv "$part.tmp" "$part"
+  for ((w = 250 + whole; w < 300; w++)); do
+    "$appl" run --world "barn:$w" --runs "$runs" --seed 0 --policy "$model" --threads "$threads" \
+      --json --physics jackal "$@" | grep -v '^{"summary"' >> "$part"
+  done
+  [ "$(wc -l < "$part")" -eq $((50 * runs)) ] && mv "$part" "$file"
+}
+model() { # KIND LEVELS BINS
+  local method=apple-$1 name=$1-l$2-$3 model file deploy=()
+  [ "$1" = cont ] && deploy=(--deploy sample)
+  if [ "$name" = disc-l3-equal ]; then
+    model=$jackal/models/disc-l3 file=$jackal/apple-disc-l3-20k-barn-test-10runs.jsonl
+  else
+    model=$dir/models/$name file=$dir/$name-barn-test-10runs.jsonl
+  fi
+  train "$model" "$method" "$2" "$3"
+  evaluate "$model" "$file" "${deploy[@]}"
+}
+for bins in equal quantile; do for levels in 3 2 5; do model disc "$levels" "$bins"; done; done
+for bins in equal quantile; do for levels in 3 2 5; do model cont "$levels" "$bins"; done; done
+for kind in disc cont; do for levels in 3 2 5; do model "$kind" "$levels" equal-top; done; done

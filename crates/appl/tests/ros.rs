@@ -18,10 +18,14 @@
 //! `APPL_REQUIRE_ROS=1` (set by `.ci/run`, which installs them), where it fails.
 #![cfg(feature = "ros")]
 
-use std::io::{BufRead, BufReader};
+#[allow(dead_code)]
+#[path = "support/ros.rs"]
+mod ros_support;
+
+use ros_support::{Master, Proc, missing, python3};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 /// The tests share 2 cores and each runs a real-time simulator: one at a time.
@@ -29,27 +33,6 @@ static SERIAL: Mutex<()> = Mutex::new(());
 
 fn appl() -> &'static str {
     env!("CARGO_BIN_EXE_appl")
-}
-
-/// Debian's Python, where its rospy lives (a python3 earlier on PATH, e.g. pyenv's, lacks it).
-fn python3() -> &'static str {
-    if Path::new("/usr/bin/python3").is_file() { "/usr/bin/python3" } else { "python3" }
-}
-
-/// Why this machine cannot run the tests, if it cannot.
-fn missing() -> Option<String> {
-    if Command::new("roscore").arg("--help").stdout(Stdio::null()).stderr(Stdio::null()).status().is_err() {
-        return Some("roscore is not installed (Debian: apt-get install ros-core)".into());
-    }
-    let import = Command::new(python3())
-        .args(["-c", "import rospy, dynamic_reconfigure.client, sensor_msgs.msg, nav_msgs.msg"])
-        .output();
-    match import {
-        Ok(o) if o.status.success() => None,
-        _ => Some(
-            "Debian's python3 cannot import rospy, dynamic_reconfigure, sensor_msgs and nav_msgs (Debian: apt-get install python3-rospy python3-dynamic-reconfigure python3-sensor-msgs python3-nav-msgs)".into(),
-        ),
-    }
 }
 
 /// Runs `body` unless ROS is missing; then says why (or fails under APPL_REQUIRE_ROS=1).
@@ -60,167 +43,8 @@ fn with_ros(body: impl FnOnce(&Master)) {
         return;
     }
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let master = Master::start();
+    let master = Master::start("ros");
     body(&master);
-}
-
-/// A roscore of the test's own, on a free loopback port, stopped when dropped.
-struct Master {
-    dir: PathBuf,
-    uri: String,
-    core: Child,
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
-
-impl Master {
-    fn start() -> Master {
-        use std::os::unix::process::CommandExt;
-        let port = free_port();
-        let dir = std::env::temp_dir().join(format!("appl-ros-{}-{port}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let uri = format!("http://127.0.0.1:{port}");
-        let log = std::fs::File::create(dir.join("roscore.log")).unwrap();
-        let core = Command::new("roscore")
-            .args(["-p", &port.to_string()])
-            .env("ROS_MASTER_URI", &uri)
-            .env("ROS_IP", "127.0.0.1")
-            .env_remove("ROS_HOSTNAME")
-            .env("ROS_HOME", &dir)
-            .stdout(log.try_clone().unwrap())
-            .stderr(log)
-            // Its own process group, so that stopping it stops rosmaster and rosout too.
-            .process_group(0)
-            .spawn()
-            .unwrap();
-        let master = Master { dir, uri, core };
-        let start = Instant::now();
-        // Up once rosout has registered (the master answers before that).
-        while !master
-            .python("import rosgraph; import sys; sys.exit(0 if rosgraph.Master('/t').lookupNode('/rosout') else 1)")
-        {
-            assert!(start.elapsed() < Duration::from_secs(60), "roscore did not come up:\n{}", master.log());
-            std::thread::sleep(Duration::from_millis(300));
-        }
-        master
-    }
-
-    fn log(&self) -> String {
-        std::fs::read_to_string(self.dir.join("roscore.log")).unwrap_or_default()
-    }
-
-    fn env(&self, c: &mut Command) {
-        c.env("ROS_MASTER_URI", &self.uri)
-            .env("ROS_IP", "127.0.0.1")
-            .env_remove("ROS_HOSTNAME")
-            .env("ROS_HOME", &self.dir);
-    }
-
-    /// Whether a short python3 snippet exits 0 against this master.
-    fn python(&self, code: &str) -> bool {
-        let mut c = Command::new(python3());
-        c.args(["-c", code]).stdout(Stdio::null()).stderr(Stdio::null());
-        self.env(&mut c);
-        c.status().is_ok_and(|s| s.success())
-    }
-
-    /// A process with its output collected line by line.
-    fn spawn(&self, program: &str, args: &[&str]) -> Proc {
-        let mut c = Command::new(program);
-        c.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
-        self.env(&mut c);
-        Proc::start(c, args.first().copied().unwrap_or(program))
-    }
-}
-
-impl Drop for Master {
-    fn drop(&mut self) {
-        let group = format!("-{}", self.core.id());
-        let _ = Command::new("kill").args(["-INT", "--", &group]).stderr(Stdio::null()).status();
-        let start = Instant::now();
-        while self.core.try_wait().ok().flatten().is_none() && start.elapsed() < Duration::from_secs(10) {
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        let _ = Command::new("kill").args(["-KILL", "--", &group]).stderr(Stdio::null()).status();
-        let _ = self.core.wait();
-        let _ = std::fs::remove_dir_all(&self.dir);
-    }
-}
-
-/// A child whose stdout and stderr lines are gathered as they come.
-struct Proc {
-    name: String,
-    child: Child,
-    lines: Arc<Mutex<Vec<String>>>,
-}
-
-impl Proc {
-    fn start(mut c: Command, name: &str) -> Proc {
-        let mut child = c.spawn().unwrap();
-        let lines = Arc::new(Mutex::new(Vec::new()));
-        for stream in [
-            Box::new(child.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>,
-            Box::new(child.stderr.take().unwrap()),
-        ] {
-            let lines = lines.clone();
-            std::thread::spawn(move || {
-                for line in BufReader::new(stream).lines().map_while(Result::ok) {
-                    lines.lock().unwrap().push(line);
-                }
-            });
-        }
-        Proc { name: name.into(), child, lines }
-    }
-
-    fn lines(&self) -> Vec<String> {
-        self.lines.lock().unwrap().clone()
-    }
-
-    fn text(&self) -> String {
-        format!("--- {}:\n{}", self.name, self.lines().join("\n"))
-    }
-
-    /// Waits until a line satisfies `pred`, failing after `limit`.
-    fn wait_for(&mut self, what: &str, limit: Duration, pred: impl Fn(&str) -> bool) -> String {
-        let start = Instant::now();
-        loop {
-            if let Some(l) = self.lines().into_iter().find(|l| pred(l)) {
-                return l;
-            }
-            if let Ok(Some(status)) = self.child.try_wait() {
-                std::thread::sleep(Duration::from_millis(200)); // let the readers drain
-                if let Some(l) = self.lines().into_iter().find(|l| pred(l)) {
-                    return l;
-                }
-                panic!("{} exited ({status}) before {what}\n{}", self.name, self.text());
-            }
-            assert!(start.elapsed() < limit, "no {what} within {limit:?}\n{}", self.text());
-            std::thread::sleep(Duration::from_millis(100));
-        }
-    }
-
-    fn alive(&mut self) -> bool {
-        self.child.try_wait().ok().flatten().is_none()
-    }
-
-    fn stop(&mut self) {
-        let _ = Command::new("kill").args(["-INT", &self.child.id().to_string()]).stderr(Stdio::null()).status();
-        let start = Instant::now();
-        while self.alive() && start.elapsed() < Duration::from_secs(5) {
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        self.stop();
-    }
 }
 
 fn sim(master: &Master, extra: &[&str]) -> Proc {
@@ -769,7 +593,10 @@ fn a_rosbag_of_a_teaching_run_trains_a_model_with_the_live_sessions_labels() {
         let _ = Command::new("kill").args(["-INT", &teach.child.id().to_string()]).status();
         teach.wait_for("teach's last line", Duration::from_secs(60), |l| l.contains(" stopped: "));
         assert!(teach.child.wait().unwrap().success(), "{}", teach.text());
-        // Ctrl-C: rosbag closes the bag (writes its index) and renames it from .active.
+        // Ctrl-C: rosbag closes the bag (writes its index) and renames it from .active — which
+        // takes rosbag (Python) more than the 5 s `stop` gives before SIGKILL on a loaded machine.
+        record.interrupt();
+        wait_until("rosbag record to close the bag", Duration::from_secs(60), || !record.alive());
         record.stop();
         assert!(bag.is_file(), "no bag\n{}", record.text());
         let all = format!("{}\n{}\n{}", teach.text(), joy.text(), record.text());

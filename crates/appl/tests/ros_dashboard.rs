@@ -26,187 +26,19 @@
 #[path = "support/ws.rs"]
 mod ws;
 
+#[allow(dead_code)]
+#[path = "support/ros.rs"]
+mod ros_support;
+
+use ros_support::{Master, Proc, missing, python3};
 use serde_json::{Value, json};
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
+use std::path::Path;
+use std::process::Command;
 use std::time::{Duration, Instant};
 use ws::Ws;
 
 fn appl() -> &'static str {
     env!("CARGO_BIN_EXE_appl")
-}
-
-/// Debian's Python, where its rospy lives.
-fn python3() -> &'static str {
-    if Path::new("/usr/bin/python3").is_file() { "/usr/bin/python3" } else { "python3" }
-}
-
-fn missing_ros() -> Option<String> {
-    if Command::new("roscore").arg("--help").stdout(Stdio::null()).stderr(Stdio::null()).status().is_err() {
-        return Some("roscore is not installed (Debian: apt-get install ros-core)".into());
-    }
-    let import = Command::new(python3())
-        .args(["-c", "import rospy, dynamic_reconfigure.client, sensor_msgs.msg, nav_msgs.msg"])
-        .output();
-    match import {
-        Ok(o) if o.status.success() => None,
-        _ => Some(
-            "Debian's python3 cannot import rospy, dynamic_reconfigure, sensor_msgs and nav_msgs (Debian: apt-get install python3-rospy python3-dynamic-reconfigure python3-sensor-msgs python3-nav-msgs)".into(),
-        ),
-    }
-}
-
-/// A roscore on a free loopback port, stopped (with its process group) when dropped.
-struct Master {
-    dir: PathBuf,
-    uri: String,
-    core: Child,
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
-
-impl Master {
-    fn start() -> Master {
-        use std::os::unix::process::CommandExt;
-        let port = free_port();
-        let dir = std::env::temp_dir().join(format!("appl-ros-dash-{}-{port}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let uri = format!("http://127.0.0.1:{port}");
-        let log = std::fs::File::create(dir.join("roscore.log")).unwrap();
-        let core = Command::new("roscore")
-            .args(["-p", &port.to_string()])
-            .env("ROS_MASTER_URI", &uri)
-            .env("ROS_IP", "127.0.0.1")
-            .env_remove("ROS_HOSTNAME")
-            .env("ROS_HOME", &dir)
-            .stdout(log.try_clone().unwrap())
-            .stderr(log)
-            .process_group(0)
-            .spawn()
-            .unwrap();
-        let master = Master { dir, uri, core };
-        let start = Instant::now();
-        while !master
-            .python("import rosgraph; import sys; sys.exit(0 if rosgraph.Master('/t').lookupNode('/rosout') else 1)")
-        {
-            let log = std::fs::read_to_string(master.dir.join("roscore.log")).unwrap_or_default();
-            assert!(start.elapsed() < Duration::from_secs(60), "roscore did not come up:\n{log}");
-            std::thread::sleep(Duration::from_millis(300));
-        }
-        master
-    }
-
-    fn env(&self, c: &mut Command) {
-        c.env("ROS_MASTER_URI", &self.uri)
-            .env("ROS_IP", "127.0.0.1")
-            .env_remove("ROS_HOSTNAME")
-            .env("ROS_HOME", &self.dir);
-    }
-
-    fn python(&self, code: &str) -> bool {
-        let mut c = Command::new(python3());
-        c.args(["-c", code]).stdout(Stdio::null()).stderr(Stdio::null());
-        self.env(&mut c);
-        c.status().is_ok_and(|s| s.success())
-    }
-
-    fn spawn(&self, name: &str, program: &str, args: &[&str]) -> Proc {
-        let mut c = Command::new(program);
-        c.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
-        self.env(&mut c);
-        Proc::start(c, name)
-    }
-}
-
-impl Drop for Master {
-    fn drop(&mut self) {
-        let group = format!("-{}", self.core.id());
-        let _ = Command::new("kill").args(["-INT", "--", &group]).stderr(Stdio::null()).status();
-        let start = Instant::now();
-        while self.core.try_wait().ok().flatten().is_none() && start.elapsed() < Duration::from_secs(10) {
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        let _ = Command::new("kill").args(["-KILL", "--", &group]).stderr(Stdio::null()).status();
-        let _ = self.core.wait();
-        let _ = std::fs::remove_dir_all(&self.dir);
-    }
-}
-
-/// A child whose output lines are gathered as they come; stopped when dropped.
-struct Proc {
-    name: String,
-    child: Child,
-    lines: Arc<Mutex<Vec<String>>>,
-}
-
-impl Proc {
-    fn start(mut c: Command, name: &str) -> Proc {
-        let mut child = c.spawn().unwrap();
-        let lines = Arc::new(Mutex::new(Vec::new()));
-        for stream in [
-            Box::new(child.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>,
-            Box::new(child.stderr.take().unwrap()),
-        ] {
-            let lines = lines.clone();
-            std::thread::spawn(move || {
-                for line in BufReader::new(stream).lines().map_while(Result::ok) {
-                    lines.lock().unwrap().push(line);
-                }
-            });
-        }
-        Proc { name: name.into(), child, lines }
-    }
-
-    fn lines(&self) -> Vec<String> {
-        self.lines.lock().unwrap().clone()
-    }
-
-    fn text(&self) -> String {
-        format!("--- {}:\n{}", self.name, self.lines().join("\n"))
-    }
-
-    fn find(&self, pred: impl Fn(&str) -> bool) -> Option<String> {
-        self.lines().into_iter().find(|l| pred(l))
-    }
-
-    fn wait_for(&mut self, what: &str, limit: Duration, pred: impl Fn(&str) -> bool) -> String {
-        let start = Instant::now();
-        loop {
-            if let Some(l) = self.find(&pred) {
-                return l;
-            }
-            if let Ok(Some(status)) = self.child.try_wait() {
-                std::thread::sleep(Duration::from_millis(200));
-                if let Some(l) = self.find(&pred) {
-                    return l;
-                }
-                panic!("{} exited ({status}) before {what}\n{}", self.name, self.text());
-            }
-            assert!(start.elapsed() < limit, "no {what} within {limit:?}\n{}", self.text());
-            std::thread::sleep(Duration::from_millis(100));
-        }
-    }
-
-    fn interrupt(&self) {
-        let _ = Command::new("kill").args(["-INT", &self.child.id().to_string()]).stderr(Stdio::null()).status();
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        self.interrupt();
-        let start = Instant::now();
-        while self.child.try_wait().ok().flatten().is_none() && start.elapsed() < Duration::from_secs(5) {
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
 }
 
 /// A dashboard tab: keeps every message it reads.
@@ -357,17 +189,17 @@ fn count(frame: &Value, level: &str) -> u64 {
 
 #[test]
 fn the_dashboard_shows_the_robot_session_live_read_only_and_never_stalls_the_robot() {
-    if let Some(why) = missing_ros() {
+    if let Some(why) = missing() {
         assert!(std::env::var_os("APPL_REQUIRE_ROS").is_none(), "APPL_REQUIRE_ROS is set but {why}");
         eprintln!("skipping the ROS test: {why}");
         return;
     }
-    let master = Master::start();
+    let master = Master::start("ros-dash");
     let mut sim =
-        master.spawn("appl ros sim", appl(), &["ros", "sim", "--world", "barn:42", "--seed", "0", "--linger"]);
+        master.spawn_named("appl ros sim", appl(), &["ros", "sim", "--world", "barn:42", "--seed", "0", "--linger"]);
     sim.wait_for("the sim's ready line", Duration::from_secs(60), |l| l.starts_with("ready:"));
     let session = master.dir.join("dash-session");
-    let mut teach = master.spawn(
+    let mut teach = master.spawn_named(
         "appl ros teach",
         appl(),
         &["ros", "teach", "--out", session.to_str().unwrap(), "--seed", "4", "--dashboard", "127.0.0.1:0"],
@@ -419,7 +251,7 @@ fn the_dashboard_shows_the_robot_session_live_read_only_and_never_stalls_the_rob
     assert!(tab.errors[0]["message"].as_str().unwrap().contains("read-only dashboard"), "{:?}", tab.errors);
 
     // The joystick talks for 11 s with three B presses, then goes.
-    let joy = master.spawn("rospy Joy publisher", python3(), &["-c", JOY]);
+    let joy = master.spawn_named("rospy Joy publisher", python3(), &["-c", JOY]);
     tab.until("teaching", Duration::from_secs(40), |t| t.last().is_some_and(|f| f["state"] == "teaching"));
     let teaching_from = tab.frames.len() - 1;
     let start = Instant::now();
@@ -467,7 +299,7 @@ fn the_dashboard_shows_the_robot_session_live_read_only_and_never_stalls_the_rob
     // The θ shown is what the robot's servers hold (it stays while paused) ...
     let shown = theta_of(&paused).expect("a θ was applied while teaching");
     assert!(paused["applied"]["at"].as_f64().unwrap() > 0.0);
-    let mut check = master.spawn("dynamic_reconfigure client", python3(), &["-c", READ_BACK]);
+    let mut check = master.spawn_named("dynamic_reconfigure client", python3(), &["-c", READ_BACK]);
     let line = check.wait_for("the servers' values", Duration::from_secs(60), |l| l.starts_with("RESULT "));
     let held: Value = serde_json::from_str(line.strip_prefix("RESULT ").unwrap()).unwrap();
     for (name, value) in params.iter().zip(&shown) {

@@ -2,6 +2,7 @@
 
 use crate::files::{with_atomic, write_atomic};
 use anyhow::{Context, Result, bail};
+use appl_learn::checkpoint::{MethodHyper, ModelCard};
 use appl_render::{Scene, render_to_file};
 use appl_sim::{FollowConfig, PathFollower, Sim, SimConfig, Trace, TraceSample};
 use appl_world::metrics::DifficultyMetrics;
@@ -491,6 +492,23 @@ pub fn render(args: &RenderArgs) -> Result<()> {
     draw(&world, trace.as_ref(), &args.out)?;
     println!("{}", args.out.display());
     Ok(())
+}
+
+/// The card of a teaching session's model, browser or robot: the session log's method, library,
+/// seed, world and physics, APPLE's hyperparameters; callers set what differs.
+pub fn session_card(header: &appl_teach::log::Header, hyper: appl_learn::train::Hyper) -> ModelCard {
+    ModelCard {
+        seed: header.seed,
+        worlds: header.world.clone(),
+        physics: header.physics,
+        ..ModelCard::new(
+            format!("{}-teach", header.method),
+            header.method,
+            header.library.clone(),
+            MethodHyper::Apple(hyper),
+            crate::code_version(),
+        )
+    }
 }
 
 /// What a new teaching session (`appl teach`, `appl ros teach`) learns with: its method (APPLE

@@ -1,7 +1,7 @@
 //! `appl teach`: a person teaches the planner live in the browser (crates/appl-teach).
 
 use anyhow::{Context, Result, bail};
-use appl_learn::checkpoint::{MethodHyper, ModelCard};
+use appl_learn::checkpoint::ModelCard;
 use appl_teach::learner::{BackgroundLearner, Learn, teach_hyper};
 use appl_teach::log::{self, Header, LOG_VERSION, SessionLog};
 use appl_teach::server::{self, ServeOptions};
@@ -80,19 +80,7 @@ pub fn teach(args: &TeachArgs) -> Result<()> {
         nav,
         seed: header.seed,
     };
-    let card = ModelCard {
-        seed: header.seed,
-        worlds: header.world.clone(),
-        tier,
-        physics: args.stack.physics.into(),
-        ..ModelCard::new(
-            format!("{}-teach", header.method),
-            header.method,
-            header.library.clone(),
-            MethodHyper::Apple(hyper),
-            crate::code_version(),
-        )
-    };
+    let card = ModelCard { tier, physics: args.stack.physics.into(), ..crate::commands::session_card(&header, hyper) };
     let session = TeachSession::new(cfg, learner, resume).map_err(anyhow::Error::msg)?;
     let app = server::spawn_session(session, log, ServeOptions { dir: dir.clone(), speed: args.speed, card });
     if !args.bind.is_loopback() {

@@ -11,7 +11,7 @@
 use super::robot::{Failures, Robot};
 use super::{load_config, log, runtime};
 use anyhow::{Context, Result, bail};
-use appl_learn::checkpoint::{MethodHyper, ModelCard};
+use appl_learn::checkpoint::ModelCard;
 use appl_learn::train::Hyper;
 use appl_ros::config::RosConfig;
 use appl_ros::dashboard::{DashboardState, RobotView};
@@ -207,18 +207,7 @@ impl Dash {
 }
 
 fn card(header: &Header, hyper: Hyper) -> ModelCard {
-    ModelCard {
-        seed: header.seed,
-        worlds: ROBOT_WORLD.into(),
-        physics: header.physics,
-        ..ModelCard::new(
-            format!("{}-teach", header.method),
-            header.method,
-            header.library.clone(),
-            MethodHyper::Apple(hyper),
-            crate::code_version(),
-        )
-    }
+    ModelCard { worlds: ROBOT_WORLD.into(), ..crate::commands::session_card(header, hyper) }
 }
 
 /// The session and where it is written.

@@ -157,37 +157,12 @@ impl DashboardState {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Joystick;
-    use crate::teach::RobotTeachConfig;
-    use appl_learn::feedback::{FeedbackScale, Levels};
-    use appl_learn::observation::Normalization;
-    use appl_learn::policy::Method;
-    use appl_learn::train::Hyper;
-    use appl_nav::params::ParamSet;
+    use crate::teach::tests::{BAD, IDLE};
     use appl_sim::Twist;
-    use appl_teach::learner::InlineLearner;
     use appl_teach::protocol::{Judgement, Mode};
-    use appl_teach::session::Resume;
 
     fn session() -> RobotTeach {
-        let h = Hyper {
-            batch_size: 16,
-            updates_per_sample: 1.0,
-            warmup_samples: 4,
-            ..Hyper::paper(Method::Discrete, Levels::Discrete(2))
-        };
-        let library = ParamSet::library_all();
-        let learner = InlineLearner::new(h.learner(library.len(), 3).unwrap(), h.clone(), 3);
-        let cfg = RobotTeachConfig {
-            mode: Mode::NegativeOnly,
-            library,
-            explore_rate: 0.3,
-            normalization: Normalization::default(),
-            scale: FeedbackScale::default(),
-            joystick: Joystick::default(),
-            seed: 3,
-        };
-        RobotTeach::new(cfg, Box::new(learner), Resume::default()).unwrap()
+        crate::teach::tests::session(Mode::NegativeOnly)
     }
 
     fn observed(t: u64) -> Observed {
@@ -201,9 +176,6 @@ mod tests {
             time: t as f64 * TICK_S,
         }
     }
-
-    const IDLE: &[i32] = &[0; 11];
-    const BAD: &[i32] = &[0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0];
 
     /// The transport's part, without ROS: steps the session, tells the dashboard what came
     /// out (every θ applied), and returns the last frame.

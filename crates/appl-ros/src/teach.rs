@@ -454,7 +454,7 @@ impl RobotTeach {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use appl_learn::feedback::Levels;
     use appl_learn::policy::Method;
@@ -463,7 +463,8 @@ mod tests {
     use appl_teach::learner::InlineLearner;
     use appl_teach::session::LabelMade;
 
-    fn session(mode: Mode) -> RobotTeach {
+    /// A robot session with a small inline learner (the dashboard's tests share it).
+    pub(crate) fn session(mode: Mode) -> RobotTeach {
         let h = Hyper {
             batch_size: 16,
             updates_per_sample: 1.0,
@@ -494,8 +495,8 @@ mod tests {
         }
     }
 
-    const IDLE: &[i32] = &[0; 11];
-    const BAD: &[i32] = &[0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0];
+    pub(crate) const IDLE: &[i32] = &[0; 11];
+    pub(crate) const BAD: &[i32] = &[0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0];
     const GOOD: &[i32] = &[1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0];
     const START: &[i32] = &[0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0];
 

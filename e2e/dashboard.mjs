@@ -5,18 +5,14 @@
 //
 //   node e2e/dashboard.mjs http://127.0.0.1:PORT/     [CHROMIUM=/usr/bin/chromium]
 // (crates/appl/tests/ros_dashboard.rs runs it against `appl ros sim` + `appl ros teach`.)
-import { chromium } from "playwright-core";
+import { launch } from "./browser.mjs";
 import assert from "node:assert/strict";
 
 const url = process.argv[2];
 if (!url) throw new Error("usage: node e2e/dashboard.mjs URL");
-const executablePath = process.env.CHROMIUM || "/usr/bin/chromium";
 const step = (s) => console.log(`e2e: ${s}`);
 
-const browser = await chromium.launch({
-  executablePath,
-  args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"],
-});
+const browser = await launch();
 let failed = false;
 try {
   const page = await browser.newPage({ viewport: { width: 1400, height: 860 } });

@@ -4,7 +4,7 @@
 //
 //   node e2e/scripted-teacher.mjs URL [TRIALS=10] [SHOTS_DIR]
 // with `appl teach --speed 2` (or any speed) already serving URL.
-import { chromium } from "playwright-core";
+import { launch } from "./browser.mjs";
 import { join } from "node:path";
 
 const [url, trialsArg, shots] = process.argv.slice(2);
@@ -12,10 +12,7 @@ const trials = Number(trialsArg || 10);
 const REACTION_MS = 400;   // a person's delay between seeing and pressing, at 1×
 const SLOW = Number(process.env.SLOW || 0.35); // m/s: "it is crawling" (the top speed of the box is 2 m/s)
 
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
-  args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"],
-});
+const browser = await launch();
 const page = await browser.newPage({ viewport: { width: 1400, height: 860 } });
 await page.goto(url);
 await page.waitForFunction(() => window.applTeach.role === "teacher" && window.applTeach.cur);

@@ -4,7 +4,7 @@
 // press a (mocked) gamepad's B, hide the page and check the robot paused, then deploy.
 //
 //   APPL_BIN=target/release/appl node e2e/teach.mjs     [CHROMIUM=/usr/bin/chromium] [APPL_SCREENSHOTS=docs]
-import { chromium } from "playwright-core";
+import { launch } from "./browser.mjs";
 import { spawn } from "node:child_process";
 import { mkdtempSync, readFileSync } from "node:fs";
 import { tmpdir } from "node:os";
@@ -12,7 +12,6 @@ import { join, resolve } from "node:path";
 import assert from "node:assert/strict";
 
 const bin = resolve(process.env.APPL_BIN || "target/release/appl");
-const executablePath = process.env.CHROMIUM || "/usr/bin/chromium";
 const shots = process.env.APPL_SCREENSHOTS;
 const dir = mkdtempSync(join(tmpdir(), "appl-e2e-"));
 const step = (s) => console.log(`e2e: ${s}`);
@@ -31,10 +30,7 @@ const url = await new Promise((ok, fail) => {
 step(`server at ${url}, session in ${dir}`);
 
 const log = () => readFileSync(join(dir, "session.jsonl"), "utf8").trim().split("\n").map((l) => JSON.parse(l));
-const browser = await chromium.launch({
-  executablePath,
-  args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"],
-});
+const browser = await launch();
 let failed = false;
 try {
   const page = await browser.newPage({ viewport: { width: 1400, height: 860 } });

@@ -27,13 +27,13 @@
 mod ws;
 
 #[allow(dead_code)]
+#[path = "support/browser.rs"]
+mod browser_support;
 #[path = "support/ros.rs"]
 mod ros_support;
 
 use ros_support::{Master, Proc, missing, python3};
 use serde_json::{Value, json};
-use std::path::Path;
-use std::process::Command;
 use std::time::{Duration, Instant};
 use ws::Ws;
 
@@ -352,31 +352,5 @@ fn the_dashboard_shows_the_robot_session_live_read_only_and_never_stalls_the_rob
 
 /// `node e2e/dashboard.mjs URL` in Debian's headless Chromium, if it is installed.
 fn browser_check(addr: &str) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
-    let required = std::env::var_os("APPL_REQUIRE_BROWSER").is_some_and(|v| v == "1");
-    let missing: Vec<String> = [
-        (!Path::new(&chromium).exists()).then(|| format!("{chromium} (apt-get install chromium)")),
-        (!root.join("e2e/node_modules/playwright-core").exists())
-            .then(|| "e2e/node_modules (npm ci --prefix e2e)".into()),
-        Command::new("node").arg("--version").output().is_err().then(|| "node".to_string()),
-    ]
-    .into_iter()
-    .flatten()
-    .collect();
-    if !missing.is_empty() {
-        assert!(!required, "APPL_REQUIRE_BROWSER=1 but missing: {}", missing.join(", "));
-        eprintln!("the browser part skipped: missing {}", missing.join(", "));
-        return;
-    }
-    let out = Command::new("node")
-        .arg(root.join("e2e/dashboard.mjs"))
-        .arg(format!("http://{addr}/"))
-        .current_dir(root.join("e2e"))
-        .env("CHROMIUM", &chromium)
-        .output()
-        .expect("node runs");
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    assert!(out.status.success(), "the dashboard's browser check failed:\n{text}");
-    assert!(text.contains("e2e: dashboard passed"), "{text}");
+    browser_support::run_e2e("dashboard.mjs", &[&format!("http://{addr}/")], &[], "e2e: dashboard passed");
 }

@@ -26,9 +26,9 @@
 #[path = "support/ws.rs"]
 mod ws;
 
-#[allow(dead_code)]
 #[path = "support/browser.rs"]
 mod browser_support;
+#[allow(dead_code)]
 #[path = "support/ros.rs"]
 mod ros_support;
 

@@ -3,7 +3,7 @@
 # scheme (equal over [0, 2] m/s, quantile, equal over [0, v_top]), 20 000 signals, seed 0, on
 # barn:train with the Jackal physics in the faithful tier (as the published models), each
 # evaluated on barn:test × 10 runs (continuous APPLE deployed by sampling, as in the study) and
-# compared with Default (θ1) on the same runs: docs/results/jackal/pieces/theta1/barn-25*.jsonl.
+# compared with Default (θ1) on the same runs (the test worlds' lines of docs/results/jackal/pieces/theta1/).
 # Order: what decides the paper's level claims first (discrete, equal vs quantile), then the
 # continuous models, then equal-top (for θ1…θ7 v_top = 1.91, so its edges are within 4.5 % of
 # equal's). Discrete L = 3 with equal bins is issue 22's published model, shared with
@@ -17,6 +17,9 @@ appl=${APPL:-./target/release/appl}
 dir=docs/results/bins
 jackal=docs/results/jackal
 runs=10
+# The 50 test worlds of the 250/50 split (shared/barn/README.md), in the order barn:test runs them.
+mapfile -t test_worlds < <("$appl" worlds stats barn:test | awk 'NR > 1 { print $1 }')
+[ "${#test_worlds[@]}" -eq 50 ]
 train() { # OUT METHOD LEVELS BINS
   local out=$1 resume=()
   if [ -f "$out/model.json" ]; then
@@ -34,11 +37,11 @@ evaluate() { # MODEL FILE [ARGS…]
   touch "$part"
   local whole=$(( $(wc -l < "$part") / runs ))
   head -n $((whole * runs)) "$part" > "$part.tmp" && mv "$part.tmp" "$part"
-  for ((w = 250 + whole; w < 300; w++)); do
-    "$appl" run --world "barn:$w" --runs "$runs" --seed 0 --policy "$model" --threads "$threads" \
+  for w in "${test_worlds[@]:whole}"; do
+    "$appl" run --world "$w" --runs "$runs" --seed 0 --policy "$model" --threads "$threads" \
       --json --physics jackal "$@" | grep -v '^{"summary"' >> "$part"
   done
-  [ "$(wc -l < "$part")" -eq $((50 * runs)) ] && mv "$part" "$file"
+  [ "$(wc -l < "$part")" -eq $((${#test_worlds[@]} * runs)) ] && mv "$part" "$file"
 }
 model() { # KIND LEVELS BINS
   local method=apple-$1 name=$1-l$2-$3 model file deploy=()

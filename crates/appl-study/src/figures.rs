@@ -9,6 +9,7 @@
 //! timings, the teaching session's trial times, APPLR's untrained actor, the per-set shares of
 //! single traced runs (barn:0, barn:100) and the quick study's wall time.
 
+mod jackal;
 pub mod readme;
 pub mod runs;
 
@@ -131,6 +132,11 @@ pub mod files {
     pub const APPLR_MODEL: &str = "baselines/applr/model.json";
     pub const QUICK_RUNS: &str = "reproduce-quick/runs.jsonl";
     pub const QUICK_SUMMARY: &str = "reproduce-quick/summary.json";
+    /// The Jackal physics' passes over all 300 worlds, in pieces (folders of `*.jsonl`).
+    pub const JACKAL_THETA1: &str = "jackal/pieces/theta1";
+    pub const JACKAL_THETA3: &str = "jackal/pieces/theta3";
+    pub const JACKAL_THETA4: &str = "jackal/pieces/theta4";
+    pub const JACKAL_IDEAL_FAILURES_THETA1: &str = "jackal/ideal-failures-theta1.jsonl";
 }
 
 /// BARN's time limit: a failed run counts as this long, s.
@@ -275,14 +281,16 @@ pub fn derive(results: &Path) -> Result<Vec<Block>, FiguresError> {
     // Every pass ran each (world, run) with Default's seed for it.
     theta3.paired_with(&default_all)?;
     let test = TestWorldRuns::read(results, &default_all)?;
-    Ok(vec![
+    let mut blocks = vec![
         default_dwa(&default_all)?,
         theta4_theta3(&default_all, &theta4, &theta3)?,
         apple_test(&test)?,
         baselines_test(results, &test)?,
         baselines_cross(&test)?,
         quick_switching(results)?,
-    ])
+    ];
+    blocks.extend(jackal::blocks(results, &default_all, &theta3, &theta4)?);
+    Ok(blocks)
 }
 
 fn default_dwa(file: &RunFile) -> Result<Block, FiguresError> {
@@ -716,6 +724,7 @@ mod tests {
             recoveries: 0,
             plan_switches: None,
             physics: "ideal".into(),
+            failure: None,
         }
     }
 

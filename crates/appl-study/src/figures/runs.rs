@@ -25,6 +25,9 @@ pub struct Run {
     pub plan_switches: Option<u64>,
     /// The simulator's physics (`ideal` for runs written before it was recorded).
     pub physics: String,
+    /// What a failed run was doing at its end (`appl_sim::FailureKind`; absent before it was
+    /// recorded, and for successes).
+    pub failure: Option<String>,
 }
 
 /// The runs of one file, as read.
@@ -121,6 +124,10 @@ pub fn parse_runs(path: &str, text: &str) -> Result<RunFile, FiguresError> {
                 None => "ideal".into(),
                 Some(p) => p.as_str().ok_or_else(|| at("`physics` is not a string".into()))?.to_string(),
             },
+            failure: match v.get("failure") {
+                None | Some(Value::Null) => None,
+                Some(k) => Some(k.as_str().ok_or_else(|| at("`failure` is not a string".into()))?.to_string()),
+            },
         };
         runs.push(run);
     }
@@ -133,6 +140,35 @@ pub fn parse_runs(path: &str, text: &str) -> Result<RunFile, FiguresError> {
 pub(crate) fn read_runs(root: &Path, name: &str) -> Result<RunFile, FiguresError> {
     let (path, text) = read_text(root, name)?;
     parse_runs(&path, &text)
+}
+
+/// Every `*.jsonl` piece of a pass in `dir` (as `run-pieces.sh` writes them) as one file named
+/// `dir/*.jsonl`; each (world, run) at most once.
+pub(crate) fn read_pieces(root: &Path, dir: &str) -> Result<RunFile, FiguresError> {
+    let shown = root.join(dir).join("*.jsonl").display().to_string();
+    let entries = std::fs::read_dir(root.join(dir))
+        .map_err(|source| FiguresError::Read { path: root.join(dir).display().to_string(), source })?;
+    let mut names = Vec::new();
+    for entry in entries {
+        let entry = entry.map_err(|source| FiguresError::Read { path: shown.clone(), source })?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.ends_with(".jsonl") {
+            names.push(name);
+        }
+    }
+    names.sort();
+    let mut runs = Vec::new();
+    for name in &names {
+        runs.extend(read_runs(root, &format!("{dir}/{name}"))?.runs);
+    }
+    if runs.is_empty() {
+        return Err(FiguresError::Data { path: shown, message: "no pieces".into() });
+    }
+    let mut seen = BTreeSet::new();
+    if let Some(r) = runs.iter().find(|r| !seen.insert((r.world.clone(), r.run))) {
+        return Err(FiguresError::Data { path: shown, message: format!("{} run {} is in two pieces", r.world, r.run) });
+    }
+    Ok(RunFile { path: shown, runs })
 }
 
 impl RunFile {

@@ -121,22 +121,46 @@ pub mod files {
     pub const DEFAULT_ALL_BARN: &str = "default-dwa-barn-all-10runs.barn.txt";
     pub const THETA4_ALL: &str = "theta4-barn-all-10runs.jsonl";
     pub const THETA3_ALL: &str = "theta3-barn-all-10runs.jsonl";
-    pub const APPLE_DISC_RUNS: &str = "apple/apple-disc-l3-20k-barn-test-10runs.jsonl";
-    pub const APPLE_DISC_MODEL: &str = "apple/disc-l3/model.json";
-    pub const APPLE_CONT_RUNS: &str = "apple/apple-cont-linf-20k-barn-test-10runs.jsonl";
-    pub const APPLE_CONT_MODEL: &str = "apple/cont-linf/model.json";
-    pub const APPLI_RUNS: &str = "baselines/appli-barn-test-10runs.jsonl";
-    pub const APPLI_MODEL: &str = "baselines/appli/model.json";
-    pub const APPLI_CONTEXTS: &str = "baselines/appli/contexts.json";
-    pub const APPLR_RUNS: &str = "baselines/applr-barn-test-10runs.jsonl";
-    pub const APPLR_MODEL: &str = "baselines/applr/model.json";
-    pub const QUICK_RUNS: &str = "reproduce-quick/runs.jsonl";
-    pub const QUICK_SUMMARY: &str = "reproduce-quick/summary.json";
     /// The Jackal physics' passes over all 300 worlds, in pieces (folders of `*.jsonl`).
     pub const JACKAL_THETA1: &str = "jackal/pieces/theta1";
     pub const JACKAL_THETA3: &str = "jackal/pieces/theta3";
     pub const JACKAL_THETA4: &str = "jackal/pieces/theta4";
     pub const JACKAL_IDEAL_FAILURES_THETA1: &str = "jackal/ideal-failures-theta1.jsonl";
+
+    /// The files of one physics' test-world tables (the methods on barn:test × 10 against
+    /// Default in the same runs) and quick study, and the README blocks they fill.
+    pub struct TestSet {
+        /// Block names: the APPLE table, the baselines table, the cross comparison, the quick
+        /// study's path switching.
+        pub blocks: [&'static str; 4],
+        pub apple_disc_runs: &'static str,
+        pub apple_disc_model: &'static str,
+        pub apple_cont_runs: &'static str,
+        pub apple_cont_model: &'static str,
+        pub appli_runs: &'static str,
+        pub appli_model: &'static str,
+        pub appli_contexts: &'static str,
+        pub applr_runs: &'static str,
+        pub applr_model: &'static str,
+        pub quick_runs: &'static str,
+        pub quick_summary: &'static str,
+    }
+
+    /// The ideal physics (`--physics ideal`), Default from [`DEFAULT_ALL`].
+    pub const IDEAL: TestSet = TestSet {
+        blocks: ["apple-test", "baselines-test", "baselines-cross", "quick-switching"],
+        apple_disc_runs: "apple/apple-disc-l3-20k-barn-test-10runs.jsonl",
+        apple_disc_model: "apple/disc-l3/model.json",
+        apple_cont_runs: "apple/apple-cont-linf-20k-barn-test-10runs.jsonl",
+        apple_cont_model: "apple/cont-linf/model.json",
+        appli_runs: "baselines/appli-barn-test-10runs.jsonl",
+        appli_model: "baselines/appli/model.json",
+        appli_contexts: "baselines/appli/contexts.json",
+        applr_runs: "baselines/applr-barn-test-10runs.jsonl",
+        applr_model: "baselines/applr/model.json",
+        quick_runs: "reproduce-quick/runs.jsonl",
+        quick_summary: "reproduce-quick/summary.json",
+    };
 }
 
 /// BARN's time limit: a failed run counts as this long, s.
@@ -280,17 +304,23 @@ pub fn derive(results: &Path) -> Result<Vec<Block>, FiguresError> {
     theta3.require_method("theta3")?;
     // Every pass ran each (world, run) with Default's seed for it.
     theta3.paired_with(&default_all)?;
-    let test = TestWorldRuns::read(results, &default_all)?;
-    let mut blocks = vec![
-        default_dwa(&default_all)?,
-        theta4_theta3(&default_all, &theta4, &theta3)?,
-        apple_test(&test)?,
-        baselines_test(results, &test)?,
-        baselines_cross(&test)?,
-        quick_switching(results)?,
-    ];
+    let mut blocks = vec![default_dwa(&default_all)?, theta4_theta3(&default_all, &theta4, &theta3)?];
+    blocks.extend(test_set(results, &files::IDEAL, &default_all)?);
     blocks.extend(jackal::blocks(results, &default_all, &theta3, &theta4)?);
     Ok(blocks)
+}
+
+/// The test-world tables and the quick study's path switching of one physics, Default's runs
+/// taken from `default_all`.
+fn test_set(results: &Path, set: &files::TestSet, default_all: &RunFile) -> Result<Vec<Block>, FiguresError> {
+    let test = TestWorldRuns::read(results, set, default_all)?;
+    let [apple, baselines, cross, switching] = set.blocks;
+    Ok(vec![
+        apple_test(apple, &test)?,
+        baselines_test(baselines, results, set, &test)?,
+        baselines_cross(cross, &test)?,
+        quick_switching(switching, results, set)?,
+    ])
 }
 
 fn default_dwa(file: &RunFile) -> Result<Block, FiguresError> {
@@ -425,7 +455,7 @@ struct TestWorldRuns {
 }
 
 impl TestWorldRuns {
-    fn read(root: &Path, default_all: &RunFile) -> Result<Self, FiguresError> {
+    fn read(root: &Path, set: &files::TestSet, default_all: &RunFile) -> Result<Self, FiguresError> {
         let method = |runs: &str, model: &str| -> Result<(RunFile, runs::Json), FiguresError> {
             let (file, card) = (read_runs(root, runs)?, read_json(root, model)?);
             file.require_method(card.str("name")?)?;
@@ -433,7 +463,7 @@ impl TestWorldRuns {
             file.paired_with(default_all)?;
             Ok((file, card))
         };
-        let apple_disc = method(files::APPLE_DISC_RUNS, files::APPLE_DISC_MODEL)?;
+        let apple_disc = method(set.apple_disc_runs, set.apple_disc_model)?;
         let worlds: BTreeSet<String> = apple_disc.0.worlds().into_iter().map(str::to_string).collect();
         let per_world = apple_disc.0.runs_per_world()? as u64;
         // Default's rows cover the same runs as the methods' rows.
@@ -443,9 +473,9 @@ impl TestWorldRuns {
             default_path: default_all.path.clone(),
             default,
             apple_disc,
-            apple_cont: method(files::APPLE_CONT_RUNS, files::APPLE_CONT_MODEL)?,
-            appli: method(files::APPLI_RUNS, files::APPLI_MODEL)?,
-            applr: method(files::APPLR_RUNS, files::APPLR_MODEL)?,
+            apple_cont: method(set.apple_cont_runs, set.apple_cont_model)?,
+            appli: method(set.appli_runs, set.appli_model)?,
+            applr: method(set.applr_runs, set.applr_model)?,
         };
         let worlds: BTreeSet<&str> = worlds.iter().map(String::as_str).collect();
         for (file, _) in [&test.apple_cont, &test.appli, &test.applr] {
@@ -477,11 +507,11 @@ fn outcome_cells(b: &mut Builder, row: &str, o: &Outcomes, with_timeout: bool) {
         .text(" |");
 }
 
-fn apple_test(t: &TestWorldRuns) -> Result<Block, FiguresError> {
+fn apple_test(name: &'static str, t: &TestWorldRuns) -> Result<Block, FiguresError> {
     let (disc, disc_card) = &t.apple_disc;
     let (cont, cont_card) = &t.apple_cont;
     let (od, o1, o2) = (outcomes(&t.default()), outcomes(&all(disc)), outcomes(&all(cont)));
-    let mut b = Builder::new("apple-test");
+    let mut b = Builder::new(name);
     b.text("\n| method | success | timeout | mean time, successes | mean time, failures = 100 s | mean score | training wall time |\n|---|---|---|---|---|---|---|\n| Default DWA (θ1) | ");
     b.from(&[&t.default_path]);
     outcome_cells(&mut b, "default", &od, true);
@@ -497,11 +527,16 @@ fn apple_test(t: &TestWorldRuns) -> Result<Block, FiguresError> {
     Ok(b.build())
 }
 
-fn baselines_test(root: &Path, t: &TestWorldRuns) -> Result<Block, FiguresError> {
-    let contexts = read_json(root, files::APPLI_CONTEXTS)?;
+fn baselines_test(
+    name: &'static str,
+    root: &Path,
+    set: &files::TestSet,
+    t: &TestWorldRuns,
+) -> Result<Block, FiguresError> {
+    let contexts = read_json(root, set.appli_contexts)?;
     let default = t.default();
     let od = outcomes(&default);
-    let mut b = Builder::new("baselines-test");
+    let mut b = Builder::new(name);
     b.text("\n| method | budget | training wall time | success | mean time, successes | mean time, failures = 100 s | mean score | better / worse than Default |\n|---|---|---|---|---|---|---|---|\n| Default DWA (θ1) | — | — | ");
     b.from(&[&t.default_path]);
     outcome_cells(&mut b, "default", &od, false);
@@ -596,12 +631,12 @@ fn baselines_test(root: &Path, t: &TestWorldRuns) -> Result<Block, FiguresError>
     Ok(b.build())
 }
 
-fn baselines_cross(t: &TestWorldRuns) -> Result<Block, FiguresError> {
+fn baselines_cross(name: &'static str, t: &TestWorldRuns) -> Result<Block, FiguresError> {
     let (cont, applr) = (&t.apple_cont.0, &t.applr.0);
     let (disc, appli) = (&t.apple_disc.0, &t.appli.0);
     let cont_vs_applr = compared(&all(cont), &all(applr), &cont.path)?;
     let disc_vs_appli = compared(&all(disc), &all(appli), &disc.path)?;
-    let mut b = Builder::new("baselines-cross");
+    let mut b = Builder::new(name);
     b.text("World by\nworld, APPLE (cont.) is significantly better than APPLR on ")
         .from(&[&cont.path, &applr.path])
         .fig("cont-vs-applr.better", percent0(cont_vs_applr.better))
@@ -617,15 +652,15 @@ fn baselines_cross(t: &TestWorldRuns) -> Result<Block, FiguresError> {
 }
 
 /// The quick study's test of "most losses come from path switching", re-run from its runs.
-fn quick_switching(root: &Path) -> Result<Block, FiguresError> {
-    let summary = read_json(root, files::QUICK_SUMMARY)?;
+fn quick_switching(name: &'static str, root: &Path, set: &files::TestSet) -> Result<Block, FiguresError> {
+    let summary = read_json(root, set.quick_summary)?;
     let levels = summary.strings("plan.levels")?;
     let alpha = summary.f64("plan.alpha")?;
     let limit = summary.f64("plan.time_limit_s")?;
     let per_world = summary.u64("plan.runs")?;
     let test_worlds = summary.str("plan.test_worlds")?;
     let wanted: BTreeSet<&str> = test_worlds.split(',').map(str::trim).collect();
-    let file = read_runs(root, files::QUICK_RUNS)?;
+    let file = read_runs(root, set.quick_runs)?;
     let kept: Vec<&Run> = file.runs.iter().filter(|r| wanted.contains(r.world.as_str()) && r.run < per_world).collect();
     let default_worlds: BTreeSet<&str> =
         kept.iter().filter(|r| r.method == claims::DEFAULT).map(|r| r.world.as_str()).collect();
@@ -682,7 +717,7 @@ fn quick_switching(root: &Path) -> Result<Block, FiguresError> {
         path: file.path.clone(),
         message: "Default DWA's runs lack `plan_switches`".into(),
     })?;
-    let mut b = Builder::new("quick-switching");
+    let mut b = Builder::new(name);
     b.from(&[&file.path, &summary.path])
         .fig("verdict", verdict)
         .text("\n(APPLE's runs switch ")

@@ -23,7 +23,18 @@ mapfile -t test_worlds < <("$appl" worlds stats barn:test | awk 'NR > 1 { print 
 train() { # OUT METHOD LEVELS BINS
   local out=$1 resume=()
   if [ -f "$out/model.json" ]; then
-    grep -q '"feedback": 20000,' "$out/model.json" && return 0
+    # A model of another method, resolution or scheme in OUT is an error, not a resume.
+    python3 - "$out/model.json" "$2" "$3" "$4" <<'PY' && return 0
+import json, sys
+card, method, levels, bins = json.load(open(sys.argv[1])), *sys.argv[2:]
+h = card["hyper"]
+levels_of = str(h["levels"]["discrete"]) if isinstance(h["levels"], dict) else "inf"  # "continuous"
+have = (h["method"], levels_of, h["scale"]["scheme"])
+if have != (method, levels, bins):
+    sys.exit(f"{sys.argv[1]} is {have}, expected {(method, levels, bins)}")
+sys.exit(0 if card["progress"]["feedback"] >= 20000 else 3)
+PY
+    [ $? -eq 3 ] || exit 1
     resume=(--resume)
   fi
   "$appl" train --method "$2" --levels "$3" --bins "$4" --feedback 20000 --seed 0 --threads "$threads" \
@@ -47,7 +58,11 @@ model() { # KIND LEVELS BINS
   local method=apple-$1 name=$1-l$2-$3 model file deploy=()
   [ "$1" = cont ] && deploy=(--deploy sample)
   if [ "$name" = disc-l3-equal ]; then
+    # Issue 22's published model: docs/results/jackal/remeasure.sh trains and evaluates it
+    # (two scripts appending to one .part file could mix it).
     model=$jackal/models/disc-l3 file=$jackal/apple-disc-l3-20k-barn-test-10runs.jsonl
+    [ -f "$file" ] || echo "$file: not evaluated yet (docs/results/jackal/remeasure.sh does it); skipped" >&2
+    return 0
   else
     model=$dir/models/$name file=$dir/$name-barn-test-10runs.jsonl
   fi

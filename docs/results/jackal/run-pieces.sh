@@ -25,5 +25,7 @@ for start in 250 275 $(seq 0 25 225); do
     "${APPL:-./target/release/appl}" run --world "barn:$w" --params "$params" --runs "$runs" --threads "$threads" \
       --json --physics jackal | grep -v '^{"summary"' >> "$part"
   done
-  [ "$(wc -l < "$part")" -eq $((25 * runs)) ] && mv "$part" "$piece"
+  lines=$(wc -l < "$part")
+  [ "$lines" -eq $((25 * runs)) ] || { echo "$part: $lines runs, expected $((25 * runs))" >&2; exit 1; }
+  mv "$part" "$piece"
 done

@@ -145,7 +145,7 @@ impl Plan {
         }
         let (apple, appli, applr, worlds, runs) = match args.profile {
             // Every seventh of the 50 test worlds (barn::TEST_WORLDS[0, 7, …, 49]). Until
-            // 2026-12-16 this was barn:250, 256, …, 292, six of them training worlds.
+            // 2026-12-16 this was barn:250, 256, …, 292, seven of them training worlds.
             Profile::Quick => {
                 (1_000, 1_000, 2_500, "barn:0,barn:47,barn:88,barn:129,barn:168,barn:214,barn:256,barn:294", 2)
             }

@@ -23,12 +23,15 @@ pub struct CompareArgs {
     pub json: bool,
 }
 
+/// A run's (world, run index) and the seed it was driven with, where its line has both.
+type RunSeed = ((String, u64), u64);
+
 /// Reads `appl run --json` lines: the method's name, its physics (one per file; lines without
-/// one are `ideal`) and the runs. The summary line is skipped, anything else malformed is an
+/// one are `ideal`), the runs and their seeds. The summary line is skipped, anything else malformed is an
 /// error naming the file and line.
-pub fn read_runs(path: &Path) -> Result<(String, String, Vec<RunTime>)> {
+fn read_runs(path: &Path) -> Result<(String, String, Vec<RunTime>, Vec<RunSeed>)> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let (mut method, mut runs) = (String::new(), Vec::new());
+    let (mut method, mut runs, mut seeds) = (String::new(), Vec::new(), Vec::new());
     let mut physics: Option<String> = None;
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let at = || format!("{} line {}", path.display(), i + 1);
@@ -54,10 +57,22 @@ pub fn read_runs(path: &Path) -> Result<(String, String, Vec<RunTime>)> {
             }
             Some(_) => {}
         }
+        if let (Some(run), Some(seed)) = (v["run"].as_u64(), v["seed"].as_u64()) {
+            seeds.push(((world.to_string(), run), seed));
+        }
         runs.push(RunTime { world: world.to_string(), success, time_s });
     }
     let Some(physics) = physics else { bail!("{}: no runs", path.display()) };
-    Ok((method, physics, runs))
+    Ok((method, physics, runs, seeds))
+}
+
+/// The Welch tests need no pairing, but the comparison is meant to be of the same runs: how
+/// many (world, run) both files hold, and those whose seeds differ.
+fn pairing(a: &[RunSeed], b: &[RunSeed]) -> (usize, Vec<(String, u64)>) {
+    let b: std::collections::HashMap<&(String, u64), u64> = b.iter().map(|(k, s)| (k, *s)).collect();
+    let shared: Vec<(&(String, u64), u64, u64)> = a.iter().filter_map(|(k, s)| b.get(k).map(|t| (k, *s, *t))).collect();
+    let differ = shared.iter().filter(|(_, s, t)| s != t).map(|(k, ..)| (*k).clone()).collect();
+    (shared.len(), differ)
 }
 
 pub fn run(args: &CompareArgs) -> Result<()> {
@@ -67,8 +82,16 @@ pub fn run(args: &CompareArgs) -> Result<()> {
     if !(args.time_limit.is_finite() && args.time_limit > 0.0) {
         bail!("--time-limit is {}, expected a finite number > 0", args.time_limit);
     }
-    let (name_a, physics_a, a) = read_runs(&args.method)?;
-    let (name_b, physics_b, b) = read_runs(&args.baseline)?;
+    let (name_a, physics_a, a, seeds_a) = read_runs(&args.method)?;
+    let (name_b, physics_b, b, seeds_b) = read_runs(&args.baseline)?;
+    let (shared, differ) = pairing(&seeds_a, &seeds_b);
+    if let Some((world, run)) = differ.first() {
+        eprintln!(
+            "warning: {} of the {shared} runs both files hold were driven with other seeds (first: {world} run {run}): \
+             these are not the same runs",
+            differ.len()
+        );
+    }
     // Comparing physics is a legitimate experiment; it is named, never silent.
     let (name_a, name_b) = if physics_a == physics_b {
         (name_a, name_b)
@@ -113,6 +136,9 @@ pub fn run(args: &CompareArgs) -> Result<()> {
     );
     if !c.unmatched.is_empty() {
         println!("({} worlds ran by only one side were left out)", c.unmatched.len());
+    }
+    if differ.is_empty() && shared > 0 {
+        println!("({shared} runs in both files, each with the same seed in both)");
     }
     Ok(())
 }

@@ -721,6 +721,40 @@ fn compare_counts_significantly_better_worlds_and_names_bad_lines() {
 }
 
 #[test]
+fn compare_says_whether_the_two_files_hold_the_same_runs() {
+    let dir = temp_dir("compare-seeds");
+    let lines = |method: &str, seed_of: fn(u64) -> u64| -> String {
+        (0..4u64)
+            .map(|run| {
+                let t = if method == "a" { 20.0 + run as f64 } else { 30.0 + run as f64 };
+                format!(
+                    r#"{{"world":"barn:1","method":"{method}","run":{run},"seed":{},"success":true,"time_s":{t}}}"#,
+                    seed_of(run)
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let (a, b) = (dir.join("a.jsonl"), dir.join("b.jsonl"));
+    std::fs::write(&a, lines("a", |run| 100 + run)).unwrap();
+    std::fs::write(&b, lines("b", |run| 100 + run)).unwrap();
+    let o = appl(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]);
+    assert!(o.status.success() && !stderr(&o).contains("warning"), "{}", stderr(&o));
+    assert!(stdout(&o).contains("(4 runs in both files, each with the same seed in both)"), "{}", stdout(&o));
+    std::fs::write(&b, lines("b", |run| if run >= 2 { 7 } else { 100 + run })).unwrap();
+    let o = appl(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o)
+            .contains("warning: 2 of the 4 runs both files hold were driven with other seeds (first: barn:1 run 2)"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!stdout(&o).contains("same seed in both"), "{}", stdout(&o));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn train_from_session_retrains_offline_with_the_sessions_library_and_two_levels() {
     let dir = temp_dir("from-session");
     let header = serde_json::json!({

@@ -5,8 +5,8 @@
 # evaluated on barn:test × 10 runs (continuous APPLE deployed by sampling, as in the study) and
 # compared with Default (θ1) on the same runs (the test worlds' lines of docs/results/jackal/pieces/theta1/).
 # Order: what decides the paper's level claims first (discrete, equal vs quantile), then the
-# continuous models, then equal-top (for θ1…θ7 v_top = 1.91, so its edges are within 4.5 % of
-# equal's). Discrete L = 3 with equal bins is issue 22's published model, shared with
+# continuous models, then discrete equal-top (for θ1…θ7 v_top = 1.91, so its edges are within
+# 4.5 % of equal's; for continuous APPLE v_top = 2 m/s and equal-top is equal). Discrete L = 3 with equal bins is issue 22's published model, shared with
 # docs/results/jackal/remeasure.sh. Every step resumes: training continues its checkpoint, an
 # evaluation is appended world by world and renamed once its 500 runs are in.
 #   docs/results/bins/run.sh [THREADS]          (APPL=path/to/appl pins the binary)
@@ -71,4 +71,6 @@ model() { # KIND LEVELS BINS
 }
 for bins in equal quantile; do for levels in 3 2 5; do model disc "$levels" "$bins"; done; done
 for bins in equal quantile; do for levels in 3 2 5; do model cont "$levels" "$bins"; done; done
-for kind in disc cont; do for levels in 3 2 5; do model "$kind" "$levels" equal-top; done; done
+# Continuous APPLE's v_top is the box's top max_vel_x, 2 m/s: its equal-top bins are equal's
+# ([0, 2] m/s), so only the discrete models are trained with equal-top.
+for levels in 3 2 5; do model disc "$levels" equal-top; done

@@ -128,38 +128,68 @@ pub mod files {
     pub const JACKAL_IDEAL_FAILURES_THETA1: &str = "jackal/ideal-failures-theta1.jsonl";
 
     /// The files of one physics' test-world tables (the methods on barn:test × 10 against
-    /// Default in the same runs) and quick study, and the README blocks they fill.
+    /// Default in the same runs) and quick study, each part with the README block it fills.
     pub struct TestSet {
-        /// Block names: the APPLE table, the baselines table, the cross comparison, the quick
-        /// study's path switching.
-        pub blocks: [&'static str; 4],
+        /// The APPLE table's block.
+        pub apple_block: &'static str,
         pub apple_disc_runs: &'static str,
         pub apple_disc_model: &'static str,
         pub apple_cont_runs: &'static str,
         pub apple_cont_model: &'static str,
+        pub baselines: Option<Baselines>,
+        pub quick: Option<Quick>,
+    }
+
+    /// APPLI's and APPLR's files, for the baselines table and the cross comparison.
+    pub struct Baselines {
+        /// The baselines table's and the cross comparison's blocks.
+        pub blocks: [&'static str; 2],
         pub appli_runs: &'static str,
         pub appli_model: &'static str,
         pub appli_contexts: &'static str,
         pub applr_runs: &'static str,
         pub applr_model: &'static str,
-        pub quick_runs: &'static str,
-        pub quick_summary: &'static str,
+    }
+
+    /// The quick study, for its path-switching sentence.
+    pub struct Quick {
+        pub block: &'static str,
+        pub runs: &'static str,
+        pub summary: &'static str,
     }
 
     /// The ideal physics (`--physics ideal`), Default from [`DEFAULT_ALL`].
     pub const IDEAL: TestSet = TestSet {
-        blocks: ["apple-test", "baselines-test", "baselines-cross", "quick-switching"],
+        apple_block: "apple-test",
         apple_disc_runs: "apple/apple-disc-l3-20k-barn-test-10runs.jsonl",
         apple_disc_model: "apple/disc-l3/model.json",
         apple_cont_runs: "apple/apple-cont-linf-20k-barn-test-10runs.jsonl",
         apple_cont_model: "apple/cont-linf/model.json",
-        appli_runs: "baselines/appli-barn-test-10runs.jsonl",
-        appli_model: "baselines/appli/model.json",
-        appli_contexts: "baselines/appli/contexts.json",
-        applr_runs: "baselines/applr-barn-test-10runs.jsonl",
-        applr_model: "baselines/applr/model.json",
-        quick_runs: "reproduce-quick/runs.jsonl",
-        quick_summary: "reproduce-quick/summary.json",
+        baselines: Some(Baselines {
+            blocks: ["baselines-test", "baselines-cross"],
+            appli_runs: "baselines/appli-barn-test-10runs.jsonl",
+            appli_model: "baselines/appli/model.json",
+            appli_contexts: "baselines/appli/contexts.json",
+            applr_runs: "baselines/applr-barn-test-10runs.jsonl",
+            applr_model: "baselines/applr/model.json",
+        }),
+        quick: Some(Quick {
+            block: "quick-switching",
+            runs: "reproduce-quick/runs.jsonl",
+            summary: "reproduce-quick/summary.json",
+        }),
+    };
+
+    /// The Jackal physics (the default), Default from [`JACKAL_THETA1`]'s pieces. The
+    /// baselines and the quick study are still being re-measured (`jackal/remeasure.sh`).
+    pub const JACKAL: TestSet = TestSet {
+        apple_block: "apple-test-jackal",
+        apple_disc_runs: "jackal/apple-disc-l3-20k-barn-test-10runs.jsonl",
+        apple_disc_model: "jackal/models/disc-l3/model.json",
+        apple_cont_runs: "jackal/apple-cont-linf-20k-barn-test-10runs.jsonl",
+        apple_cont_model: "jackal/models/cont-linf/model.json",
+        baselines: None,
+        quick: None,
     };
 }
 
@@ -239,6 +269,14 @@ impl Outcomes {
             _ => format!(" ({} runs, in {})", number_word(n), worlds.into_iter().collect::<Vec<_>>().join(", ")),
         }
     }
+    /// The sentence after a table: `No run collided.` or how many did, method by method.
+    fn collided_by_method(all: &[(&str, &Outcomes)]) -> String {
+        if all.iter().all(|(_, o)| o.collided.is_empty()) {
+            return "No run collided.".into();
+        }
+        let counts: Vec<String> = all.iter().map(|(name, o)| format!("{name} {}", o.collided.len())).collect();
+        format!("Runs that collided: {}.", counts.join(", "))
+    }
     /// The sentence after a table: `No run collided.` or how many did.
     fn collided_sentence(all: &[&Outcomes]) -> String {
         match all.iter().map(|o| o.collided.len()).sum::<usize>() {
@@ -312,15 +350,23 @@ pub fn derive(results: &Path) -> Result<Vec<Block>, FiguresError> {
 
 /// The test-world tables and the quick study's path switching of one physics, Default's runs
 /// taken from `default_all`.
-fn test_set(results: &Path, set: &files::TestSet, default_all: &RunFile) -> Result<Vec<Block>, FiguresError> {
+pub(crate) fn test_set(
+    results: &Path,
+    set: &files::TestSet,
+    default_all: &RunFile,
+) -> Result<Vec<Block>, FiguresError> {
     let test = TestWorldRuns::read(results, set, default_all)?;
-    let [apple, baselines, cross, switching] = set.blocks;
-    Ok(vec![
-        apple_test(apple, &test)?,
-        baselines_test(baselines, results, set, &test)?,
-        baselines_cross(cross, &test)?,
-        quick_switching(switching, results, set)?,
-    ])
+    let mut blocks = vec![apple_test(set.apple_block, &test)?];
+    if let Some(files) = &set.baselines {
+        let baselines = BaselineRuns::read(results, files, &test, default_all)?;
+        let [table, cross] = files.blocks;
+        blocks.push(baselines_test(table, results, files, &test, &baselines)?);
+        blocks.push(baselines_cross(cross, &test, &baselines)?);
+    }
+    if let Some(quick) = &set.quick {
+        blocks.push(quick_switching(quick, results)?);
+    }
+    Ok(blocks)
 }
 
 fn default_dwa(file: &RunFile) -> Result<Block, FiguresError> {
@@ -444,25 +490,64 @@ fn theta4_theta3(default: &RunFile, theta4: &RunFile, theta3: &RunFile) -> Resul
     Ok(b.build())
 }
 
-/// The 50-test-world runs of every method, and Default DWA's runs in those worlds.
+/// A method's test-world runs and its model card, read and checked against Default's runs: the
+/// method the card names, and Default's seed for each (world, run).
+fn method_runs(
+    root: &Path,
+    runs: &str,
+    model: &str,
+    default_all: &RunFile,
+) -> Result<(RunFile, runs::Json), FiguresError> {
+    let (file, card) = (read_runs(root, runs)?, read_json(root, model)?);
+    file.require_method(card.str("name")?)?;
+    file.paired_with(default_all)?;
+    Ok((file, card))
+}
+
+/// `file` ran exactly the worlds of `reference`.
+fn same_worlds(file: &RunFile, reference: &RunFile) -> Result<(), FiguresError> {
+    if file.worlds() != reference.worlds() {
+        return Err(FiguresError::Data {
+            path: file.path.clone(),
+            message: format!("ran other worlds than {}", reference.path),
+        });
+    }
+    Ok(())
+}
+
+/// The APPLE models' test-world runs, and Default DWA's runs in those worlds.
 struct TestWorldRuns {
     default_path: String,
     default: Vec<Run>,
     apple_disc: (RunFile, runs::Json),
     apple_cont: (RunFile, runs::Json),
+}
+
+/// APPLI's and APPLR's test-world runs (the same worlds and runs as APPLE's).
+struct BaselineRuns {
     appli: (RunFile, runs::Json),
     applr: (RunFile, runs::Json),
 }
 
+impl BaselineRuns {
+    fn read(
+        root: &Path,
+        files: &files::Baselines,
+        test: &TestWorldRuns,
+        default_all: &RunFile,
+    ) -> Result<Self, FiguresError> {
+        let appli = method_runs(root, files.appli_runs, files.appli_model, default_all)?;
+        let applr = method_runs(root, files.applr_runs, files.applr_model, default_all)?;
+        for (file, _) in [&appli, &applr] {
+            same_worlds(file, &test.apple_disc.0)?;
+        }
+        Ok(BaselineRuns { appli, applr })
+    }
+}
+
 impl TestWorldRuns {
     fn read(root: &Path, set: &files::TestSet, default_all: &RunFile) -> Result<Self, FiguresError> {
-        let method = |runs: &str, model: &str| -> Result<(RunFile, runs::Json), FiguresError> {
-            let (file, card) = (read_runs(root, runs)?, read_json(root, model)?);
-            file.require_method(card.str("name")?)?;
-            // Every method ran with Default's seed for each (world, run).
-            file.paired_with(default_all)?;
-            Ok((file, card))
-        };
+        let method = |runs: &str, model: &str| method_runs(root, runs, model, default_all);
         let apple_disc = method(set.apple_disc_runs, set.apple_disc_model)?;
         let worlds: BTreeSet<String> = apple_disc.0.worlds().into_iter().map(str::to_string).collect();
         let per_world = apple_disc.0.runs_per_world()? as u64;
@@ -474,18 +559,8 @@ impl TestWorldRuns {
             default,
             apple_disc,
             apple_cont: method(set.apple_cont_runs, set.apple_cont_model)?,
-            appli: method(set.appli_runs, set.appli_model)?,
-            applr: method(set.applr_runs, set.applr_model)?,
         };
-        let worlds: BTreeSet<&str> = worlds.iter().map(String::as_str).collect();
-        for (file, _) in [&test.apple_cont, &test.appli, &test.applr] {
-            if file.worlds() != worlds {
-                return Err(FiguresError::Data {
-                    path: file.path.clone(),
-                    message: format!("ran other worlds than {}", test.apple_disc.0.path),
-                });
-            }
-        }
+        same_worlds(&test.apple_cont.0, &test.apple_disc.0)?;
         Ok(test)
     }
     fn default(&self) -> Vec<&Run> {
@@ -510,30 +585,43 @@ fn outcome_cells(b: &mut Builder, row: &str, o: &Outcomes, with_timeout: bool) {
 fn apple_test(name: &'static str, t: &TestWorldRuns) -> Result<Block, FiguresError> {
     let (disc, disc_card) = &t.apple_disc;
     let (cont, cont_card) = &t.apple_cont;
-    let (od, o1, o2) = (outcomes(&t.default()), outcomes(&all(disc)), outcomes(&all(cont)));
+    let default = t.default();
+    let (od, o1, o2) = (outcomes(&default), outcomes(&all(disc)), outcomes(&all(cont)));
     let mut b = Builder::new(name);
-    b.text("\n| method | success | timeout | mean time, successes | mean time, failures = 100 s | mean score | training wall time |\n|---|---|---|---|---|---|---|\n| Default DWA (θ1) | ");
+    b.text("\n| method | success | timeout | mean time, successes | mean time, failures = 100 s | mean score | training wall time | better / worse than Default |\n|---|---|---|---|---|---|---|---|\n| Default DWA (θ1) | ");
     b.from(&[&t.default_path]);
     outcome_cells(&mut b, "default", &od, true);
-    b.text(" — |\n| APPLE (disc.), 3 levels | ").from(&[&disc.path]);
-    outcome_cells(&mut b, "disc", &o1, true);
-    b.text(" ").from(&[&disc_card.path]).fig("disc.wall-time", minutes(disc_card.f64("wall_s")?));
-    b.text(" min |\n| APPLE (cont.), continuous feedback | ").from(&[&cont.path]);
-    outcome_cells(&mut b, "cont", &o2, true);
-    b.text(" ").from(&[&cont_card.path]).fig("cont.wall-time", minutes(cont_card.f64("wall_s")?));
-    b.text(" min |\n\n")
-        .from(&[&t.default_path, &disc.path, &cont.path])
-        .fig("collisions", Outcomes::collided_sentence(&[&od, &o1, &o2]));
+    b.text(" — | — |\n");
+    for (row, label, file, card, o) in [
+        ("disc", "APPLE (disc.), 3 levels", disc, disc_card, &o1),
+        ("cont", "APPLE (cont.), continuous feedback", cont, cont_card, &o2),
+    ] {
+        b.text(&format!("| {label} | ")).from(&[&file.path]);
+        outcome_cells(&mut b, row, o, true);
+        b.text(" ").from(&[&card.path]).fig(&format!("{row}.wall-time"), minutes(card.f64("wall_s")?));
+        let c = compared(&all(file), &default, &file.path)?;
+        b.text(" min | ")
+            .from(&[&file.path, &t.default_path])
+            .fig(&format!("{row}.better"), percent0(c.better))
+            .text(" % / ")
+            .fig(&format!("{row}.worse"), percent0(c.worse))
+            .text(" % |\n");
+    }
+    b.text("\n").from(&[&t.default_path, &disc.path, &cont.path]).fig(
+        "collisions",
+        Outcomes::collided_by_method(&[("Default DWA", &od), ("APPLE (disc.)", &o1), ("APPLE (cont.)", &o2)]),
+    );
     Ok(b.build())
 }
 
 fn baselines_test(
     name: &'static str,
     root: &Path,
-    set: &files::TestSet,
+    files: &files::Baselines,
     t: &TestWorldRuns,
+    baselines: &BaselineRuns,
 ) -> Result<Block, FiguresError> {
-    let contexts = read_json(root, set.appli_contexts)?;
+    let contexts = read_json(root, files.appli_contexts)?;
     let default = t.default();
     let od = outcomes(&default);
     let mut b = Builder::new(name);
@@ -543,8 +631,8 @@ fn baselines_test(
     b.text(" — |\n");
     let mut all_outcomes = vec![od];
     let rows: [(&str, &str, &(RunFile, runs::Json)); 4] = [
-        ("appli", "APPLI", &t.appli),
-        ("applr", "APPLR", &t.applr),
+        ("appli", "APPLI", &baselines.appli),
+        ("applr", "APPLR", &baselines.applr),
         ("disc", "APPLE (disc.), 3 levels", &t.apple_disc),
         ("cont", "APPLE (cont.), continuous", &t.apple_cont),
     ];
@@ -619,8 +707,8 @@ fn baselines_test(
     b.text("); ")
         .fig("appli.confident-share", percent0(contexts.f64("final_epoch.holdout_confident_share")?))
         .text(" % of those scans clear the ")
-        .from(&[&t.appli.1.path])
-        .fig("appli.confidence-gate", t.appli.1.f64("hyper.confidence_threshold")?)
+        .from(&[&baselines.appli.1.path])
+        .fig("appli.confidence-gate", baselines.appli.1.f64("hyper.confidence_threshold")?)
         .text(" confidence gate and ")
         .from(&[&contexts.path])
         .fig(
@@ -631,9 +719,9 @@ fn baselines_test(
     Ok(b.build())
 }
 
-fn baselines_cross(name: &'static str, t: &TestWorldRuns) -> Result<Block, FiguresError> {
-    let (cont, applr) = (&t.apple_cont.0, &t.applr.0);
-    let (disc, appli) = (&t.apple_disc.0, &t.appli.0);
+fn baselines_cross(name: &'static str, t: &TestWorldRuns, baselines: &BaselineRuns) -> Result<Block, FiguresError> {
+    let (cont, applr) = (&t.apple_cont.0, &baselines.applr.0);
+    let (disc, appli) = (&t.apple_disc.0, &baselines.appli.0);
     let cont_vs_applr = compared(&all(cont), &all(applr), &cont.path)?;
     let disc_vs_appli = compared(&all(disc), &all(appli), &disc.path)?;
     let mut b = Builder::new(name);
@@ -652,15 +740,15 @@ fn baselines_cross(name: &'static str, t: &TestWorldRuns) -> Result<Block, Figur
 }
 
 /// The quick study's test of "most losses come from path switching", re-run from its runs.
-fn quick_switching(name: &'static str, root: &Path, set: &files::TestSet) -> Result<Block, FiguresError> {
-    let summary = read_json(root, set.quick_summary)?;
+fn quick_switching(quick: &files::Quick, root: &Path) -> Result<Block, FiguresError> {
+    let summary = read_json(root, quick.summary)?;
     let levels = summary.strings("plan.levels")?;
     let alpha = summary.f64("plan.alpha")?;
     let limit = summary.f64("plan.time_limit_s")?;
     let per_world = summary.u64("plan.runs")?;
     let test_worlds = summary.str("plan.test_worlds")?;
     let wanted: BTreeSet<&str> = test_worlds.split(',').map(str::trim).collect();
-    let file = read_runs(root, set.quick_runs)?;
+    let file = read_runs(root, quick.runs)?;
     let kept: Vec<&Run> = file.runs.iter().filter(|r| wanted.contains(r.world.as_str()) && r.run < per_world).collect();
     let default_worlds: BTreeSet<&str> =
         kept.iter().filter(|r| r.method == claims::DEFAULT).map(|r| r.world.as_str()).collect();
@@ -717,7 +805,7 @@ fn quick_switching(name: &'static str, root: &Path, set: &files::TestSet) -> Res
         path: file.path.clone(),
         message: "Default DWA's runs lack `plan_switches`".into(),
     })?;
-    let mut b = Builder::new(name);
+    let mut b = Builder::new(quick.block);
     b.from(&[&file.path, &summary.path])
         .fig("verdict", verdict)
         .text("\n(APPLE's runs switch ")

@@ -23,11 +23,14 @@ pub(super) fn blocks(
     let theta3 = jackal_pass(root, files::JACKAL_THETA3, "theta3", ideal_theta3)?;
     let theta4 = jackal_pass(root, files::JACKAL_THETA4, "theta4", ideal_theta4)?;
     let replayed = read_runs(root, files::JACKAL_IDEAL_FAILURES_THETA1)?;
-    Ok(vec![
+    let mut blocks = vec![
         theta1_block(ideal_theta1, &theta1, &replayed)?,
         pass_block("jackal-theta3", "θ3", ideal_theta3, &theta3)?,
         pass_block("jackal-theta4", "θ4", ideal_theta4, &theta4)?,
-    ])
+    ];
+    // The methods' tables, Default's runs taken from the Jackal θ1 pass.
+    blocks.extend(super::test_set(root, &files::JACKAL, &theta1)?);
+    Ok(blocks)
 }
 
 /// A Jackal pass, required to be of `method`, in the Jackal physics, and run for run the

@@ -200,6 +200,51 @@ fn appli_collection_does_not_depend_on_the_thread_count() {
 }
 
 #[test]
+fn appli_places_the_plan_from_the_robots_true_pose_which_is_the_odom_origin_with_ideal_physics() {
+    use appl_learn::baselines::appli::train::plan_ahead;
+    use appl_nav::navigator::{Drive, Navigator};
+    use appl_sim::{Physics, Sim, SimConfig};
+    let world = &tiny_worlds()[0];
+    // Largest gap between plan_ahead's points and the plan placed through the fixed odom
+    // origin, and the largest drift of the estimate, over a drive's looks.
+    let drive = |physics: Physics| -> (f64, f64) {
+        let sim_cfg = SimConfig::with_physics(physics);
+        let mut sim = Sim::new(sim_cfg.clone()).unwrap();
+        let mut nav = Navigator::new(
+            appl_nav::move_base::NavConfig::default(),
+            &appl_nav::params::ParamSet::default_dwa(),
+            &sim_cfg.laser,
+        )
+        .unwrap();
+        let mut drive = Drive::start(world, &mut sim, &mut nav, 3, "default", false);
+        let (mut gap, mut drift) = (0f64, 0f64);
+        for _ in 0..60 {
+            let ahead = plan_ahead(&nav, &sim);
+            let fixed: Vec<[f64; 2]> = nav.move_base.latest_plan().iter().map(|p| nav.to_world([p[0], p[1]])).collect();
+            // plan_ahead drops the points behind the robot: compare its points with the tail.
+            let tail = &fixed[fixed.len() - ahead.len()..];
+            for (a, b) in ahead.iter().zip(tail) {
+                gap = gap.max((a[0] - b[0]).hypot(a[1] - b[1]));
+            }
+            let (odom, truth) = (sim.odometry(), sim.pose());
+            let believed = odom.origin.transform([odom.pose.x, odom.pose.y]);
+            drift = drift.max((believed[0] - truth.x).hypot(believed[1] - truth.y));
+            if drive.run_ticks(&mut sim, &mut nav, 5) {
+                break;
+            }
+        }
+        (gap, drift)
+    };
+    let (gap, drift) = drive(Physics::Ideal);
+    assert!(gap < 1e-9 && drift < 1e-9, "ideal: gap {gap}, drift {drift}");
+    let (gap, drift) = drive(Physics::Jackal);
+    assert!(
+        drift > 1e-3 && gap > 1e-3,
+        "the Jackal's estimate drifts and the plan moves with the robot: gap {gap}, drift {drift}"
+    );
+}
+
+#[test]
 fn an_applr_run_stopped_at_a_round_and_resumed_ends_with_the_same_weights() {
     use appl_learn::baselines::applr::td3::Transition;
     use appl_learn::baselines::applr::{ApplrHyper, ApplrSpec, ApplrStart, ApplrState, train_applr};

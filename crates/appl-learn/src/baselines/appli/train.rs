@@ -14,8 +14,10 @@ use crate::train::TrainError;
 use appl_nav::move_base::NavConfig;
 use appl_nav::navigator::{Drive, Navigator};
 use appl_nav::params::ParamSet;
+use appl_sim::odometry::world_to_frame;
 use appl_sim::{Sim, SimConfig};
 use appl_world::World;
+use appl_world::geometry::Pose2;
 use appl_world::seed::{derive, label, stream};
 use rand::seq::SliceRandom;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -209,10 +211,24 @@ fn drive_and_label(
 }
 
 /// The global plan the robot follows (world frame), from its point nearest the robot on: a plan
-/// starts where the robot was when it was made.
+/// starts where the robot was when it was made. The plan lives in `odom`; it is placed as the
+/// robot intends it, each point where it lies relative to the robot's estimate, seen from the
+/// robot's true pose — what a person watching the robot would see ahead of it. Placed through
+/// the fixed `odom` origin instead, it would be off by the estimate's drift (up to 9 cm and
+/// 0.016 rad in Default's drives, enough to relabel 14 % of the labelled looks: `cargo run
+/// --release -p appl-learn --example odom_drift`). With the ideal physics the two agree (tested).
 pub fn plan_ahead(nav: &Navigator, sim: &Sim) -> Vec<[f64; 2]> {
     let pose = sim.pose();
-    let plan: Vec<[f64; 2]> = nav.move_base.latest_plan().iter().map(|p| nav.to_world([p[0], p[1]])).collect();
+    let believed = sim.odometry().pose;
+    let plan: Vec<[f64; 2]> = nav
+        .move_base
+        .latest_plan()
+        .iter()
+        .map(|p| {
+            let r = world_to_frame(&believed, &Pose2::new(p[0], p[1], 0.0));
+            pose.transform([r.x, r.y])
+        })
+        .collect();
     let nearest = (0..plan.len())
         .min_by(|&a, &b| {
             let d = |i: usize| (plan[i][0] - pose.x).hypot(plan[i][1] - pose.y);

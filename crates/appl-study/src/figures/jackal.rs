@@ -136,19 +136,25 @@ fn table(b: &mut Builder, header: &str, ideal: (&RunFile, &Outcomes), jackal: (&
         "\n| {header} | success | collision | timeout | mean time, successes | mean time, failures = 100 s | score | worlds never solved |\n|---|---|---|---|---|---|---|---|\n"
     ));
     for (row, label, (file, o)) in [("ideal", "ideal (published)", ideal), ("jackal", "Jackal", jackal)] {
-        b.text(&format!("| {label} | ")).from(&[&file.path]).fig(&format!("{row}.success"), o.success()).text(" % | ");
-        collision_cell(b, row, o);
-        b.fig(&format!("{row}.timeout"), o.timeout())
-            .text(" % | ")
-            .fig(&format!("{row}.time"), o.time())
-            .text(" s | ")
-            .fig(&format!("{row}.time-failures-at-limit"), o.time_fail())
-            .text(" s | ")
-            .fig(&format!("{row}.score"), o.score())
+        outcome_row(b, row, label, &file.path, o);
+        b.fig(&format!("{row}.score"), o.score())
             .text(" | ")
             .fig(&format!("{row}.never-solved"), o.never_solved)
             .text(" |\n");
     }
+}
+
+/// `| Jackal | 94.2 % | 0.23 % (7 runs) | 5.5 % | 28.09 s | 32.23 s | `: a row's first cells,
+/// both tables'.
+fn outcome_row(b: &mut Builder, row: &str, label: &str, source: &str, o: &Outcomes) {
+    b.text(&format!("| {label} | ")).from(&[source]).fig(&format!("{row}.success"), o.success()).text(" % | ");
+    collision_cell(b, row, o);
+    b.fig(&format!("{row}.timeout"), o.timeout())
+        .text(" % | ")
+        .fig(&format!("{row}.time"), o.time())
+        .text(" s | ")
+        .fig(&format!("{row}.time-failures-at-limit"), o.time_fail())
+        .text(" s | ");
 }
 
 /// World by world and run by run, the Jackal pass against the ideal one, then its failures.
@@ -244,21 +250,12 @@ fn theta1_block(ideal: &RunFile, jackal: &RunFile, replayed: &RunFile) -> Result
         .text(&KINDS.join(" / "))
         .text(" |\n|---|---|---|---|---|---|---|\n");
     let rows = [
-        ("part.ideal", "ideal (published)", &ideal_part, &ideal_counts, &replayed.path),
-        ("part.jackal", "Jackal", &jackal_part, &jackal_counts, &jackal.path),
+        ("part.ideal", "ideal (published)", &ideal.path, &ideal_part, &ideal_counts, &replayed.path),
+        ("part.jackal", "Jackal", &jackal.path, &jackal_part, &jackal_counts, &jackal.path),
     ];
-    for (row, label, runs, counts, kinds_path) in rows {
-        let o = outcomes(runs);
-        b.text(&format!("| {label} | ")).from(&[&ideal.path, &jackal.path]).fig(&format!("{row}.success"), o.success());
-        b.text(" % | ");
-        collision_cell(&mut b, row, &o);
-        b.fig(&format!("{row}.timeout"), o.timeout())
-            .text(" % | ")
-            .fig(&format!("{row}.time"), o.time())
-            .text(" s | ")
-            .fig(&format!("{row}.time-failures-at-limit"), o.time_fail())
-            .text(" s | ")
-            .from(&[kinds_path]);
+    for (row, label, source, runs, counts, kinds_path) in rows {
+        outcome_row(&mut b, row, label, source, &outcomes(runs));
+        b.from(&[kinds_path]);
         for (i, kind) in KINDS.iter().enumerate() {
             b.fig(&format!("{row}.failures.{kind}"), counts[kind]).text(if i + 1 < KINDS.len() {
                 " / "

@@ -350,7 +350,7 @@ pub fn derive(results: &Path) -> Result<Vec<Block>, FiguresError> {
 
 /// The test-world tables and the quick study's path switching of one physics, Default's runs
 /// taken from `default_all`.
-pub(crate) fn test_set(
+fn test_set(
     results: &Path,
     set: &files::TestSet,
     default_all: &RunFile,

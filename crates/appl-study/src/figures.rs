@@ -180,15 +180,22 @@ pub mod files {
         }),
     };
 
-    /// The Jackal physics (the default), Default from [`JACKAL_THETA1`]'s pieces. The
-    /// baselines and the quick study are still being re-measured (`jackal/remeasure.sh`).
+    /// The Jackal physics (the default), Default from [`JACKAL_THETA1`]'s pieces. The quick
+    /// study is still being re-measured (`jackal/remeasure.sh`).
     pub const JACKAL: TestSet = TestSet {
         apple_block: "apple-test-jackal",
         apple_disc_runs: "jackal/apple-disc-l3-20k-barn-test-10runs.jsonl",
         apple_disc_model: "jackal/models/disc-l3/model.json",
         apple_cont_runs: "jackal/apple-cont-linf-20k-barn-test-10runs.jsonl",
         apple_cont_model: "jackal/models/cont-linf/model.json",
-        baselines: None,
+        baselines: Some(Baselines {
+            blocks: ["baselines-test-jackal", "baselines-cross-jackal"],
+            appli_runs: "jackal/appli-barn-test-10runs.jsonl",
+            appli_model: "jackal/models/appli/model.json",
+            appli_contexts: "jackal/models/appli/contexts.json",
+            applr_runs: "jackal/applr-barn-test-10runs.jsonl",
+            applr_model: "jackal/models/applr/model.json",
+        }),
         quick: None,
     };
 }
@@ -277,24 +284,11 @@ impl Outcomes {
         let counts: Vec<String> = all.iter().map(|(name, o)| format!("{name} {}", o.collided.len())).collect();
         format!("Runs that collided: {}.", counts.join(", "))
     }
-    /// The sentence after a table: `No run collided.` or how many did.
-    fn collided_sentence(all: &[&Outcomes]) -> String {
-        match all.iter().map(|o| o.collided.len()).sum::<usize>() {
-            0 => "No run collided.".into(),
-            1 => "One run collided.".into(),
-            n => format!("{} runs collided.", capitalised(&number_word(n))),
-        }
-    }
 }
 
 fn number_word(n: usize) -> String {
     const WORDS: [&str; 11] = ["no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten"];
     WORDS.get(n).map_or_else(|| n.to_string(), |w| w.to_string())
-}
-
-fn capitalised(s: &str) -> String {
-    let mut c = s.chars();
-    c.next().map_or_else(String::new, |first| first.to_uppercase().chain(c).collect())
 }
 
 /// `15 000`: thousands separated by a space, as the README writes budgets.
@@ -350,11 +344,7 @@ pub fn derive(results: &Path) -> Result<Vec<Block>, FiguresError> {
 
 /// The test-world tables and the quick study's path switching of one physics, Default's runs
 /// taken from `default_all`.
-fn test_set(
-    results: &Path,
-    set: &files::TestSet,
-    default_all: &RunFile,
-) -> Result<Vec<Block>, FiguresError> {
+fn test_set(results: &Path, set: &files::TestSet, default_all: &RunFile) -> Result<Vec<Block>, FiguresError> {
     let test = TestWorldRuns::read(results, set, default_all)?;
     let mut blocks = vec![apple_test(set.apple_block, &test)?];
     if let Some(files) = &set.baselines {
@@ -629,7 +619,7 @@ fn baselines_test(
     b.from(&[&t.default_path]);
     outcome_cells(&mut b, "default", &od, false);
     b.text(" — |\n");
-    let mut all_outcomes = vec![od];
+    let mut all_outcomes = vec![("Default DWA", od)];
     let rows: [(&str, &str, &(RunFile, runs::Json)); 4] = [
         ("appli", "APPLI", &baselines.appli),
         ("applr", "APPLR", &baselines.applr),
@@ -671,7 +661,12 @@ fn baselines_test(
             .text(" % / ")
             .fig(&format!("{row}.worse"), percent0(c.worse))
             .text(" % |\n");
-        all_outcomes.push(o);
+        let short = match row {
+            "disc" => "APPLE (disc.)",
+            "cont" => "APPLE (cont.)",
+            _ => label,
+        };
+        all_outcomes.push((short, o));
     }
     let classes = contexts.strings("classes")?;
     let per_class = contexts.f64s("final_epoch.holdout_per_class")?;
@@ -690,10 +685,10 @@ fn baselines_test(
     };
     let sources: Vec<&str> =
         std::iter::once(t.default_path.as_str()).chain(rows.iter().map(|(_, _, (f, _))| f.path.as_str())).collect();
-    let outcome_refs: Vec<&Outcomes> = all_outcomes.iter().collect();
+    let outcome_refs: Vec<(&str, &Outcomes)> = all_outcomes.iter().map(|(l, o)| (*l, o)).collect();
     b.text("\n")
         .from(&sources)
-        .fig("collisions", Outcomes::collided_sentence(&outcome_refs))
+        .fig("collisions", Outcomes::collided_by_method(&outcome_refs))
         .text(" APPLI's classifier reached ")
         .from(&[&contexts.path])
         .fig("appli.accuracy", format!("{:.1}", 100.0 * contexts.f64("final_epoch.holdout_accuracy")?))
@@ -830,7 +825,7 @@ mod tests {
         assert_eq!(grouped(2_500_000), "2 500 000");
         assert_eq!(minutes(1820.4), "30.3");
         assert_eq!(percent0(0.36), "36");
-        assert_eq!(capitalised(&number_word(3)), "Three");
+        assert_eq!(number_word(3), "three");
     }
 
     fn run(world: &str, success: bool, collided: bool) -> Run {

@@ -6,7 +6,7 @@
 //! drift and how many looks the two placements label differently:
 //! `cargo run --release -p appl-learn --example odom_drift -- [WORLDS]` (default: every fifth
 //! training world).
-use appl_learn::baselines::appli::train::{AppliHyper, plan_ahead};
+use appl_learn::baselines::appli::train::{AppliHyper, from_nearest, plan_ahead};
 use appl_nav::move_base::NavConfig;
 use appl_nav::navigator::{Drive, Navigator};
 use appl_nav::params::ParamSet;
@@ -37,14 +37,8 @@ fn main() {
             // plan_ahead places the plan from the true pose; the alternative, through the fixed
             // odom origin, from its point nearest the robot on.
             let relative = plan_ahead(&nav, &sim);
-            let fixed: Vec<[f64; 2]> = nav.move_base.latest_plan().iter().map(|p| nav.to_world([p[0], p[1]])).collect();
-            let nearest = (0..fixed.len())
-                .min_by(|&a, &b| {
-                    let d = |i: usize| (fixed[i][0] - truth.x).hypot(fixed[i][1] - truth.y);
-                    d(a).total_cmp(&d(b))
-                })
-                .unwrap_or(0);
-            let fixed = fixed[nearest.min(fixed.len())..].to_vec();
+            let fixed =
+                from_nearest(nav.move_base.latest_plan().iter().map(|p| nav.to_world([p[0], p[1]])).collect(), &truth);
             let pose = [truth.x, truth.y, truth.yaw];
             let (a, b) = (rule.label(world, pose, &fixed), rule.label(world, pose, &relative));
             let name = |c: Option<appl_learn::baselines::appli::context::Context>| c.map_or("none", |c| c.set_name());

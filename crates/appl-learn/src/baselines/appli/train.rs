@@ -229,13 +229,19 @@ pub fn plan_ahead(nav: &Navigator, sim: &Sim) -> Vec<[f64; 2]> {
             pose.transform([r.x, r.y])
         })
         .collect();
+    from_nearest(plan, &pose)
+}
+
+/// A plan (world frame) from its point nearest `pose` on.
+pub fn from_nearest(mut plan: Vec<[f64; 2]>, pose: &Pose2) -> Vec<[f64; 2]> {
     let nearest = (0..plan.len())
         .min_by(|&a, &b| {
             let d = |i: usize| (plan[i][0] - pose.x).hypot(plan[i][1] - pose.y);
             d(a).total_cmp(&d(b))
         })
         .unwrap_or(0);
-    plan[nearest.min(plan.len())..].to_vec()
+    plan.drain(..nearest);
+    plan
 }
 
 /// One epoch's measurements.

@@ -180,8 +180,7 @@ pub mod files {
         }),
     };
 
-    /// The Jackal physics (the default), Default from [`JACKAL_THETA1`]'s pieces. The quick
-    /// study is still being re-measured (`jackal/remeasure.sh`).
+    /// The Jackal physics (the default), Default from [`JACKAL_THETA1`]'s pieces.
     pub const JACKAL: TestSet = TestSet {
         apple_block: "apple-test-jackal",
         apple_disc_runs: "jackal/apple-disc-l3-20k-barn-test-10runs.jsonl",
@@ -196,7 +195,11 @@ pub mod files {
             applr_runs: "jackal/applr-barn-test-10runs.jsonl",
             applr_model: "jackal/models/applr/model.json",
         }),
-        quick: None,
+        quick: Some(Quick {
+            block: "quick-switching-jackal",
+            runs: "jackal/reproduce-quick/runs.jsonl",
+            summary: "jackal/reproduce-quick/summary.json",
+        }),
     };
 }
 

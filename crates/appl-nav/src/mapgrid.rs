@@ -6,9 +6,8 @@
 //! queried value equals the full search's (tested), but a cycle only pays for the cells its
 //! rollouts actually look at. Resets are O(1) through generation stamps.
 
-use crate::costmap::{Costmap2D, INSCRIBED, LETHAL, NO_INFORMATION};
+use crate::costmap::{Costmap2D, INSCRIBED, NO_INFORMATION};
 use crate::navfn::PlanPose;
-use std::collections::VecDeque;
 
 /// One distance field.
 #[derive(Clone, Debug, Default)]
@@ -19,7 +18,9 @@ pub struct MapGrid {
     mark: Vec<u32>,
     within_robot: Vec<u32>,
     generation: u32,
-    queue: VecDeque<u32>,
+    /// The FIFO: cells with their coordinates (no division per step); `head` is the next to pop.
+    queue: Vec<(u32, u32, u32)>,
+    head: usize,
     /// World position of the local goal cell (goal grid only).
     pub goal: Option<[f64; 2]>,
 }
@@ -63,6 +64,7 @@ impl MapGrid {
             self.generation = 1;
         }
         self.queue.clear();
+        self.head = 0;
         self.goal = None;
     }
 
@@ -73,7 +75,7 @@ impl MapGrid {
     fn source(&mut self, k: usize) {
         self.dist[k] = 0;
         self.mark[k] = self.generation;
-        self.queue.push_back(k as u32);
+        self.queue.push((k as u32, (k % self.nx) as u32, (k / self.nx) as u32));
     }
 
     /// `setTargetCells`: every densified plan point in the map (and not unknown) is a source, up to
@@ -131,38 +133,42 @@ impl MapGrid {
 
     /// Pops one cell and discovers its neighbours in the order x−1, x+1, y−1, y+1.
     fn expand_one(&mut self, costmap: &Costmap2D) -> bool {
-        let Some(c) = self.queue.pop_front() else { return false };
-        let c = c as usize;
-        let (cx, cy) = (c % self.nx, c / self.nx);
+        let Some(&(c, cx, cy)) = self.queue.get(self.head) else { return false };
+        self.head += 1;
+        let (c, cx, cy) = (c as usize, cx as usize, cy as usize);
+        let (nx, ny) = (self.nx, self.ny);
         let d = self.dist[c] + 1;
-        let data = costmap.data();
         let obstacle = self.obstacle_costs();
         let generation = self.generation;
-        let visit = |n: usize, q: &mut VecDeque<u32>, dist: &mut [u32], mark: &mut [u32]| {
+        let data = costmap.data();
+        let n_cells = nx * ny;
+        let (dist, mark, within) = (&mut self.dist[..n_cells], &mut self.mark[..n_cells], &self.within_robot[..n_cells]);
+        let data = &data[..n_cells];
+        let queue = &mut self.queue;
+        let mut visit = |n: usize, x: usize, y: usize| {
             if mark[n] == generation {
                 return;
             }
             mark[n] = generation;
-            let v = data[n];
-            if self.within_robot[n] != generation && (v == LETHAL || v == INSCRIBED || v == NO_INFORMATION) {
+            // INSCRIBED, LETHAL and NO_INFORMATION are the three highest costs.
+            if data[n] >= INSCRIBED && within[n] != generation {
                 dist[n] = obstacle;
                 return;
             }
             dist[n] = d; // the unreachable initial value is always larger
-            q.push_back(n as u32);
+            queue.push((n as u32, x as u32, y as u32));
         };
-        let (q, dist, mark) = (&mut self.queue, &mut self.dist[..], &mut self.mark[..]);
         if cx > 0 {
-            visit(c - 1, q, dist, mark);
+            visit(c - 1, cx - 1, cy);
         }
-        if cx + 1 < self.nx {
-            visit(c + 1, q, dist, mark);
+        if cx + 1 < nx {
+            visit(c + 1, cx + 1, cy);
         }
         if cy > 0 {
-            visit(c - self.nx, q, dist, mark);
+            visit(c - nx, cx, cy - 1);
         }
-        if cy + 1 < self.ny {
-            visit(c + self.nx, q, dist, mark);
+        if cy + 1 < ny {
+            visit(c + nx, cx, cy + 1);
         }
         true
     }
@@ -200,7 +206,7 @@ pub fn adjust_plan_resolution(plan: &[PlanPose], resolution: f64) -> Vec<[f64; 2
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::costmap::FREE;
+    use crate::costmap::{FREE, LETHAL};
     use rand::{Rng, SeedableRng};
 
     #[test]

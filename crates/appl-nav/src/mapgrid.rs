@@ -137,38 +137,29 @@ impl MapGrid {
         self.head += 1;
         let (c, cx, cy) = (c as usize, cx as usize, cy as usize);
         let (nx, ny) = (self.nx, self.ny);
-        let d = self.dist[c] + 1;
-        let obstacle = self.obstacle_costs();
-        let generation = self.generation;
-        let data = costmap.data();
         let n_cells = nx * ny;
-        let (dist, mark, within) = (&mut self.dist[..n_cells], &mut self.mark[..n_cells], &self.within_robot[..n_cells]);
-        let data = &data[..n_cells];
-        let queue = &mut self.queue;
-        let mut visit = |n: usize, x: usize, y: usize| {
-            if mark[n] == generation {
-                return;
-            }
-            mark[n] = generation;
-            // INSCRIBED, LETHAL and NO_INFORMATION are the three highest costs.
-            if data[n] >= INSCRIBED && within[n] != generation {
-                dist[n] = obstacle;
-                return;
-            }
-            dist[n] = d; // the unreachable initial value is always larger
-            queue.push((n as u32, x as u32, y as u32));
+        let mut search = Search {
+            dist: &mut self.dist[..n_cells],
+            mark: &mut self.mark[..n_cells],
+            within: &self.within_robot[..n_cells],
+            data: &costmap.data()[..n_cells],
+            queue: &mut self.queue,
+            generation: self.generation,
+            obstacle: (n_cells) as u32,
+            d: 0,
         };
+        search.d = search.dist[c] + 1;
         if cx > 0 {
-            visit(c - 1, cx - 1, cy);
+            search.visit(c - 1, cx - 1, cy);
         }
         if cx + 1 < nx {
-            visit(c + 1, cx + 1, cy);
+            search.visit(c + 1, cx + 1, cy);
         }
         if cy > 0 {
-            visit(c - nx, cx, cy - 1);
+            search.visit(c - nx, cx, cy - 1);
         }
         if cy + 1 < ny {
-            visit(c + nx, cx, cy + 1);
+            search.visit(c + nx, cx, cy + 1);
         }
         true
     }
@@ -176,6 +167,36 @@ impl MapGrid {
     /// Runs the search to completion (reference behaviour; used in tests).
     pub fn compute_all(&mut self, costmap: &Costmap2D) {
         while self.expand_one(costmap) {}
+    }
+}
+
+/// One expansion's view of a [`MapGrid`] (a struct, so that `visit` inlines).
+struct Search<'a> {
+    dist: &'a mut [u32],
+    mark: &'a mut [u32],
+    within: &'a [u32],
+    data: &'a [u8],
+    queue: &'a mut Vec<(u32, u32, u32)>,
+    generation: u32,
+    obstacle: u32,
+    /// The distance a newly discovered passable cell gets.
+    d: u32,
+}
+
+impl Search<'_> {
+    #[inline(always)]
+    fn visit(&mut self, n: usize, x: usize, y: usize) {
+        if self.mark[n] == self.generation {
+            return;
+        }
+        self.mark[n] = self.generation;
+        // INSCRIBED, LETHAL and NO_INFORMATION are the three highest costs.
+        if self.data[n] >= INSCRIBED && self.within[n] != self.generation {
+            self.dist[n] = self.obstacle;
+            return;
+        }
+        self.dist[n] = self.d; // the unreachable initial value is always larger
+        self.queue.push((n as u32, x as u32, y as u32));
     }
 }
 

@@ -217,20 +217,17 @@ impl ObstacleLayer {
             self.grid.set_convex_polygon_cost(&fp, FREE, cfg.polygon_fill);
             self.transformed_footprint = fp;
         }
-        // combination_method 1 (Maximum): skip unknown layer cells; write when master is unknown or lower.
+        // combination_method 1 (Maximum): skip unknown layer cells; write when master is unknown or
+        // lower. Written as a select per cell so that the row loop vectorises.
         let sx = master.size_x();
         let layer = self.grid.data();
         let out = master.data_mut();
         for y in y0..yn {
-            for k in y * sx + x0..y * sx + xn {
-                let v = layer[k];
-                if v == NO_INFORMATION {
-                    continue;
-                }
-                let old = out[k];
-                if old == NO_INFORMATION || old < v {
-                    out[k] = v;
-                }
+            let row = y * sx + x0..y * sx + xn;
+            for (o, &v) in out[row.clone()].iter_mut().zip(&layer[row]) {
+                let old = *o;
+                let take = (v != NO_INFORMATION) & ((old == NO_INFORMATION) | (old < v));
+                *o = if take { v } else { old };
             }
         }
     }
@@ -382,11 +379,10 @@ impl InflationLayer {
         let max_j = (yn + r).min(sy);
         let data = master.data_mut();
         for j in min_j..max_j {
-            for i in min_i..max_i {
-                let k = j * sx + i;
-                if data[k] == LETHAL {
-                    self.bins[0].push((k as u32, i as u16, j as u16));
-                }
+            // Lethal cells are sparse: memchr finds them a vector at a time.
+            let row = j * sx + min_i;
+            for at in memchr::memchr_iter(LETHAL, &data[row..j * sx + max_i]) {
+                self.bins[0].push(((row + at) as u32, (min_i + at) as u16, j as u16));
             }
         }
         let n = r + 2;

@@ -143,7 +143,7 @@ pub struct TrajectoryPlanner {
     escape: [f64; 3],
     /// The rollouts of the last `find_best_path`, for tests and drawings (off by default).
     pub record_rollouts: bool,
-    /// Lazy (default) or eager distance fields.
+    /// Focused (default), lazy or eager distance fields.
     pub grid_evaluation: crate::mapgrid::Evaluation,
     /// Skip the outline walk where no non-free cell is near (exact; off in reference mode).
     pub use_clearance: bool,
@@ -267,8 +267,9 @@ impl TrajectoryPlanner {
     /// `findBestPath`: reset and rebuild the grids around `pose`, then choose among the samples.
     pub fn find_best_path(&mut self, costmap: &Costmap2D, pose: [f64; 3], vel: Vel) -> Trajectory {
         let (nx, ny) = (costmap.size_x(), costmap.size_y());
-        self.path_map.reset(nx, ny);
-        self.goal_map.reset(nx, ny);
+        let focus = self.reachable_box(costmap, pose, vel);
+        self.path_map.reset(nx, ny, self.grid_evaluation, focus);
+        self.goal_map.reset(nx, ny, self.grid_evaluation, focus);
         for (x, y) in footprint_fill_cells(costmap, &self.footprint, pose) {
             self.path_map.set_within_robot(x, y);
         }
@@ -284,6 +285,18 @@ impl TrajectoryPlanner {
         self.outline_cache.clear();
         self.rollouts.clear();
         self.create_trajectories(costmap, pose, vel)
+    }
+
+    /// The cells this cycle's rollouts and heading lookaheads can reach (`[x0, y0, x1, y1]`):
+    /// where the focused distance searches aim. Only speed depends on it.
+    fn reachable_box(&self, costmap: &Costmap2D, pose: [f64; 3], vel: Vel) -> [i32; 4] {
+        let c = &self.cfg;
+        let speed = c.max_vel_x.max(vel.x.abs()).max(c.escape_vel.abs()) + vel.y.abs();
+        let reach = speed * c.sim_time + c.heading_lookahead;
+        let cells = (reach / costmap.resolution()).ceil() as i32 + 2;
+        let (cx, cy) = costmap.world_to_map_enforce_bounds(pose[0], pose[1]);
+        let (cx, cy) = (cx as i32, cy as i32);
+        [cx - cells, cy - cells, cx + cells, cy + cells]
     }
 
     fn create_trajectories(&mut self, costmap: &Costmap2D, pose: [f64; 3], vel: Vel) -> Trajectory {

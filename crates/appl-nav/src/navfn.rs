@@ -484,6 +484,7 @@ impl Wave<'_> {
             // past the end, keep it only when the neighbour qualifies. The buffers always have
             // room for one more than PRIORITY_BUF_SIZE, and never grow past it.
             assert!(target.capacity() > PRIORITY_BUF_SIZE);
+            let slots = target.as_mut_ptr();
             let mut len = target.len();
             for (k, neighbour_pot) in [(n - 1, l), (n + 1, r), (n - nx, u), (n + nx, d)] {
                 let ck = at(self.cost, k);
@@ -494,7 +495,7 @@ impl Wave<'_> {
                     & (ck < COST_OBS)
                     & (len < PRIORITY_BUF_SIZE);
                 // SAFETY: `len ≤ PRIORITY_BUF_SIZE < capacity`.
-                unsafe { *target.as_mut_ptr().add(len) = k as u32 };
+                unsafe { *slots.add(len) = k as u32 };
                 len += take as usize;
                 *pending |= take;
             }

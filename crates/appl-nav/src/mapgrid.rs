@@ -28,8 +28,9 @@ pub struct MapGrid {
     head: usize,
     evaluation: Evaluation,
     /// Focused search: the box it aims at (`[x0, y0, x1, y1]`, inclusive), the cells settled, the
-    /// sources by heuristic (taken from `queue` at the first query), and the open cells of the
-    /// three priorities a step can reach, `f`, `f + 1` and `f + 2` (ring-indexed by `f % 3`).
+    /// sources as `(h, cell, x, y)` ordered by their heuristic `h` (taken from `queue` at the
+    /// first query), the priority `f = g + h` being settled, and the open cells of the three
+    /// priorities a step can reach, `f`, `f + 1` and `f + 2` (ring-indexed by `f % 3`).
     focus: [i32; 4],
     closed: Vec<u32>,
     seeds: Vec<(u32, u32, u32, u32)>,

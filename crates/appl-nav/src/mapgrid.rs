@@ -177,6 +177,7 @@ impl MapGrid {
         }
         let (nx, ny) = (self.nx, self.ny);
         let n_cells = nx * ny;
+        let obstacle = self.obstacle_costs();
         let mut search = Focus {
             dist: &mut self.dist[..n_cells],
             mark: &mut self.mark[..n_cells],
@@ -189,7 +190,7 @@ impl MapGrid {
             f: &mut self.f,
             focus: self.focus,
             generation: self.generation,
-            obstacle: n_cells as u32,
+            obstacle,
             nx,
             ny,
             d: 0,
@@ -204,6 +205,7 @@ impl MapGrid {
         let (c, cx, cy) = (c as usize, cx as usize, cy as usize);
         let (nx, ny) = (self.nx, self.ny);
         let n_cells = nx * ny;
+        let obstacle = self.obstacle_costs();
         let mut search = Search {
             dist: &mut self.dist[..n_cells],
             mark: &mut self.mark[..n_cells],
@@ -211,7 +213,7 @@ impl MapGrid {
             data: &costmap.data()[..n_cells],
             queue: &mut self.queue,
             generation: self.generation,
-            obstacle: (n_cells) as u32,
+            obstacle,
             d: 0,
         };
         search.d = search.dist[c] + 1;

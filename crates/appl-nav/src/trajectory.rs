@@ -293,7 +293,9 @@ impl TrajectoryPlanner {
         let c = &self.cfg;
         let speed = c.max_vel_x.max(vel.x.abs()).max(c.escape_vel.abs()) + vel.y.abs();
         let reach = speed * c.sim_time + c.heading_lookahead;
-        let cells = (reach / costmap.resolution()).ceil() as i32 + 2;
+        // No wider than the map (a box beyond it changes nothing), so no overflow either.
+        let side = costmap.size_x().max(costmap.size_y()) as f64;
+        let cells = (reach / costmap.resolution()).ceil().clamp(0.0, side) as i32 + 2;
         let (cx, cy) = costmap.world_to_map_enforce_bounds(pose[0], pose[1]);
         let (cx, cy) = (cx as i32, cy as i32);
         [cx - cells, cy - cells, cx + cells, cy + cells]

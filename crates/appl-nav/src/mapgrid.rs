@@ -262,14 +262,20 @@ impl Search<'_> {
             return;
         }
         self.mark[n] = self.generation;
-        // INSCRIBED, LETHAL and NO_INFORMATION are the three highest costs.
-        if self.data[n] >= INSCRIBED && self.within[n] != self.generation {
+        if blocked(self.data[n], self.within[n], self.generation) {
             self.dist[n] = self.obstacle;
             return;
         }
         self.dist[n] = self.d; // the unreachable initial value is always larger
         self.queue.push((n as u32, x as u32, y as u32));
     }
+}
+
+/// Whether a cell of cost `cost` stops both searches: inscribed, lethal or unknown (the three
+/// highest costs), unless it lies under the robot (`within` stamped with this `generation`).
+#[inline(always)]
+fn blocked(cost: u8, within: u32, generation: u32) -> bool {
+    cost >= INSCRIBED && within != generation
 }
 
 /// The focused search's heuristic: hops from `(x, y)` to the box `[x0, y0, x1, y1]`.
@@ -358,7 +364,7 @@ impl Focus<'_> {
             return;
         }
         self.mark[n] = self.generation;
-        if self.data[n] >= INSCRIBED && self.within[n] != self.generation {
+        if blocked(self.data[n], self.within[n], self.generation) {
             // Reached but never expanded: final at once.
             self.closed[n] = self.generation;
             self.dist[n] = self.obstacle;

@@ -197,8 +197,11 @@ impl ObstacleLayer {
             });
             // updateRaytraceBounds
             let (dx, dy) = (wx - ox, wy - oy);
-            let full = dx.hypot(dy);
-            let scale = (cfg.raytrace_range / full).min(1.0);
+            let range = cfg.raytrace_range;
+            // Well inside the range `min(range / hypot, 1)` is exactly 1 (the margin dwarfs the
+            // rounding of the squares and of hypot), so most rays skip the libm call.
+            let scale =
+                if dx * dx + dy * dy <= range * range * (1.0 - 1e-9) { 1.0 } else { (range / dx.hypot(dy)).min(1.0) };
             b.touch(ox + dx * scale, oy + dy * scale);
         }
     }

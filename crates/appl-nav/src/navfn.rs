@@ -13,9 +13,6 @@ const COST_NEUTRAL: u8 = 50;
 const COST_OBS: u8 = 254;
 const POT_HIGH: f32 = 1.0e10;
 const PRIORITY_BUF_SIZE: usize = 10_000;
-/// Room past `PRIORITY_BUF_SIZE` in every buffer: one cell's four pushes are written before the
-/// buffer-full test, which then drops what went past the limit.
-const PUSH_SLACK: usize = 4;
 const PRI_INC: f32 = 2.0 * COST_NEUTRAL as f32;
 /// navfn's own truncated literal, not `FRAC_1_SQRT_2`: the potentials depend on it.
 #[allow(clippy::approx_constant)]
@@ -189,7 +186,7 @@ impl NavFn {
         self.set_pot(robot_k, 0.0);
         for buf in [&mut self.cur, &mut self.next, &mut self.over] {
             buf.clear();
-            buf.reserve(PRIORITY_BUF_SIZE + PUSH_SLACK);
+            buf.reserve(PRIORITY_BUF_SIZE + 1);
         }
         let r = robot_k as i64;
         for n in [r + 1, r - 1, r - nx, r + nx] {
@@ -229,15 +226,17 @@ impl NavFn {
             }
             let cur = std::mem::take(&mut self.cur);
             self.stats.cell_updates += cur.len() as u64;
-            let mut wave =
-                Wave::new(&mut self.pot, &mut self.pending, [&mut self.next, &mut self.over], cost.costarr, nx);
+            let mut wave = Wave {
+                pot: &mut self.pot,
+                pending: &mut self.pending,
+                next: &mut self.next,
+                over: &mut self.over,
+                cost: cost.costarr,
+                nx,
+                written: &mut self.pot_written,
+            };
             for &n in &cur {
                 wave.update_cell(n as usize, threshold);
-            }
-            let written = wave.finish();
-            if let Some(k) = written {
-                widen(&mut self.pot_written, k.0);
-                widen(&mut self.pot_written, k.1);
             }
             self.cur = cur;
             self.cur.clear();
@@ -431,62 +430,27 @@ fn widen(range: &mut (usize, usize), k: usize) {
 /// Only interior cells ever enter the buffers: the border is translated to `COST_OBS` and `push`
 /// refuses such cells. So for a cell `n` taken from a buffer, `n ± 1` and `n ± nx` lie inside
 /// every array (all have `nx · ny` entries), which is what makes the unchecked reads sound.
-/// The two output buffers (NEXT, OVER) and the written range are held by value for the cycle,
-/// so the cell loop keeps them in registers; [`Wave::finish`] hands them back.
 struct Wave<'a> {
     pot: &'a mut [f32],
     pending: &'a mut [bool],
+    next: &'a mut Vec<u32>,
+    over: &'a mut Vec<u32>,
     cost: &'a [u8],
     nx: usize,
-    /// NEXT and OVER: each buffer's Vec, its data pointer and its length during the cycle.
-    bufs: [&'a mut Vec<u32>; 2],
-    slots: [*mut u32; 2],
-    lens: [usize; 2],
-    /// The lowest and highest cell whose potential this cycle lowered.
-    written: (usize, usize),
+    written: &'a mut (usize, usize),
 }
 
-impl<'a> Wave<'a> {
-    fn new(
-        pot: &'a mut [f32],
-        pending: &'a mut [bool],
-        bufs: [&'a mut Vec<u32>; 2],
-        cost: &'a [u8],
-        nx: usize,
-    ) -> Self {
-        let len = pot.len();
-        assert!(cost.len() == len && pending.len() == len);
-        // The pushes write four slots before the buffer-full test (see `update_cell`).
-        for b in &bufs {
-            assert!(b.capacity() >= PRIORITY_BUF_SIZE + PUSH_SLACK && b.len() <= PRIORITY_BUF_SIZE);
-        }
-        let [next, over] = bufs;
-        let (slots, lens) = ([next.as_mut_ptr(), over.as_mut_ptr()], [next.len(), over.len()]);
-        Wave { pot, pending, cost, nx, bufs: [next, over], slots, lens, written: (usize::MAX, 0) }
-    }
-
-    /// Ends the cycle: the buffers take their new lengths; returns the written range, if any.
-    fn finish(self) -> Option<(usize, usize)> {
-        let [next, over] = self.bufs;
-        // SAFETY: every slot below `lens[i]` was written by `update_cell` or before the cycle,
-        // and `lens[i] ≤ PRIORITY_BUF_SIZE < capacity`.
-        unsafe {
-            next.set_len(self.lens[0]);
-            over.set_len(self.lens[1]);
-        }
-        (self.written.0 <= self.written.1).then_some(self.written)
-    }
-
+impl Wave<'_> {
     #[inline(always)]
     fn update_cell(&mut self, n: usize, threshold: f32) {
         let nx = self.nx;
         let len = self.pot.len();
+        assert!(self.cost.len() == len && self.pending.len() == len);
         // Checked in release too (two well-predicted compares), so the unchecked reads below stay
         // in bounds even if the border invariant were ever broken; the row check is logic only.
         assert!(nx >= 1 && n >= nx && n + nx < len, "cell {n} outside navfn's interior");
         debug_assert!(!n.is_multiple_of(nx) && n % nx != nx - 1, "border cell {n} in a buffer");
-        // SAFETY: `nx ≤ n` and `n + nx < len`, so n ± 1 and n ± nx are all below `len`, which
-        // `new` checked is every array's length.
+        // SAFETY: `nx ≤ n` and `n + nx < len`, so n ± 1 and n ± nx are all below `len`.
         let at = |a: &[u8], k: usize| unsafe { *a.get_unchecked(k) };
         let c = at(self.cost, n);
         if c >= COST_OBS {
@@ -514,46 +478,39 @@ impl<'a> Wave<'a> {
         let old = unsafe { self.pot.get_unchecked_mut(n) };
         if pot < *old {
             *old = pot;
-            widen(&mut self.written, n);
-            let b = (pot >= threshold) as usize; // NEXT below the threshold, else OVER
+            widen(self.written, n);
+            let target = if pot < threshold { &mut *self.next } else { &mut *self.over };
             // Branch-free pushes (which neighbours qualify is unpredictable): write the slot
-            // past the end, keep it only when the neighbour qualifies. navfn drops a push into a
-            // full buffer; here all four are written into the slack, and those past the limit are
-            // taken back below (a rare case), which keeps the same cells in the same order.
-            let slots = self.slots[b];
-            let mut blen = self.lens[b];
+            // past the end, keep it only when the neighbour qualifies. The buffers always have
+            // room for one more than PRIORITY_BUF_SIZE, and never grow past it.
+            assert!(target.capacity() > PRIORITY_BUF_SIZE);
+            let slots = target.as_mut_ptr();
+            let mut len = target.len();
             for (k, neighbour_pot) in [(n - 1, l), (n + 1, r), (n - nx, u), (n + nx, d)] {
                 let ck = at(self.cost, k);
                 // SAFETY: `k` is n ± 1 or n ± nx, below `len` by the assertion above.
                 let pending = unsafe { self.pending.get_unchecked_mut(k) };
-                // EDGE_COST is +∞ for obstacles, so the compare also tests `ck < COST_OBS`.
-                let take = (neighbour_pot > pot + EDGE_COST[ck as usize]) & !*pending;
-                // SAFETY: `blen < PRIORITY_BUF_SIZE + PUSH_SLACK ≤ capacity`: it was at most
-                // PRIORITY_BUF_SIZE before this cell's (at most four) pushes.
-                unsafe { *slots.add(blen) = k as u32 };
-                blen += take as usize;
+                let take = (neighbour_pot > pot + DIAG_COST[ck as usize])
+                    & !*pending
+                    & (ck < COST_OBS)
+                    & (len < PRIORITY_BUF_SIZE);
+                // SAFETY: `len ≤ PRIORITY_BUF_SIZE < capacity`.
+                unsafe { *slots.add(len) = k as u32 };
+                len += take as usize;
                 *pending |= take;
             }
-            if blen > PRIORITY_BUF_SIZE {
-                for j in PRIORITY_BUF_SIZE..blen {
-                    // SAFETY: slot `j < blen` was written above.
-                    self.pending[unsafe { *slots.add(j) } as usize] = false;
-                }
-                blen = PRIORITY_BUF_SIZE;
-            }
-            self.lens[b] = blen;
+            // SAFETY: the slots below `len` were written above or before.
+            unsafe { target.set_len(len) };
         }
     }
 }
 
-/// `INVSQRT2 · c` rounded to f32, as `updateCell` computes the edge costs of the four neighbours,
-/// and +∞ for obstacle costs: `updateCell` never pushes an obstacle, and `pot + ∞` exceeds every
-/// potential (all are finite), so one compare does both tests.
-static EDGE_COST: [f32; 256] = {
+/// `INVSQRT2 · c` rounded to f32, as `updateCell` computes the edge costs of the four neighbours.
+static DIAG_COST: [f32; 256] = {
     let mut lut = [0.0f32; 256];
     let mut c = 0;
     while c < 256 {
-        lut[c] = if c >= COST_OBS as usize { f32::INFINITY } else { (INVSQRT2 * c as f64) as f32 };
+        lut[c] = (INVSQRT2 * c as f64) as f32;
         c += 1;
     }
     lut

@@ -172,6 +172,7 @@ pub struct TrajectoryPlanner {
     bound_ends: Vec<(usize, usize)>,
     pub rollouts: Vec<Trajectory>,
     scratch: Trajectory,
+    headings: Headings,
 }
 
 impl TrajectoryPlanner {
@@ -209,6 +210,7 @@ impl TrajectoryPlanner {
             bound_ends: vec![],
             rollouts: vec![],
             scratch: Trajectory::default(),
+            headings: Headings::default(),
             cfg: cfg.clone(),
         };
         tp.reconfigure(cfg, resolution);
@@ -522,18 +524,16 @@ impl TrajectoryPlanner {
     }
 
     /// The last point [`Self::generate`] scores for a sample: the same integration, unscored.
-    fn rollout_end(&self, pose: [f64; 3], vel: Vel, vx_samp: f64, vth_samp: f64) -> [f64; 2] {
+    fn rollout_end(&mut self, pose: [f64; 3], vel: Vel, vx_samp: f64, vth_samp: f64) -> [f64; 2] {
         let c = &self.cfg;
         let (num_steps, dt) = rollout_steps(c, vx_samp, vth_samp);
-        let [mut x, mut y, mut th] = pose;
-        let (mut vx, mut vy, mut vth) = (vel.x, vel.y, vel.th);
-        for _ in 0..num_steps - 1 {
-            let sc = th.sin_cos();
+        let headings = self.headings.of(c, pose[2], vel.th, vth_samp, num_steps, dt);
+        let [mut x, mut y, _] = pose;
+        let (mut vx, mut vy) = (vel.x, vel.y);
+        for &[th, sin_th, cos_th] in &headings[..num_steps as usize - 1] {
             vx = ramp(vx_samp, vx, c.acc_lim_x, dt);
             vy = ramp(0.0, vy, c.acc_lim_y, dt);
-            vth = ramp(vth_samp, vth, c.acc_lim_theta, dt);
-            advance(&mut x, &mut y, th, sc, vx, vy, dt);
-            th += vth * dt;
+            advance(&mut x, &mut y, th, (sin_th, cos_th), vx, vy, dt);
         }
         [x, y]
     }
@@ -556,15 +556,19 @@ impl TrajectoryPlanner {
         traj.xv = vx_samp;
         traj.thetav = vth_samp;
         traj.cost = -1.0;
-        let [mut x, mut y, mut th] = pose;
-        let (mut vx, mut vy, mut vth) = (vel.x, vel.y, vel.th);
+        // The headings (and their sines and cosines) depend on the sample only through vth_samp
+        // and num_steps, so rollouts that share them, and the bounds pass, share one integration.
+        self.headings.of(c, pose[2], vel.th, vth_samp, num_steps, dt);
+        let c = &self.cfg;
+        let [mut x, mut y, _] = pose;
+        let (mut vx, mut vy) = (vel.x, vel.y);
         let (mut path_dist, mut goal_dist, mut occ) = (0.0f64, 0.0f64, 0.0f64);
-        let (acc_x, acc_y, acc_th) = (c.acc_lim_x, c.acc_lim_y, c.acc_lim_theta);
+        let (acc_x, acc_y) = (c.acc_lim_x, c.acc_lim_y);
         let (pdist, gdist, odist) = (self.pdist, self.gdist, c.occdist_scale);
         let mut valid = true;
         let stride = self.collision_stride.max(1) as i64;
         for i in 0..num_steps {
-            let (sin_th, cos_th) = th.sin_cos();
+            let [th, sin_th, cos_th] = self.headings.last()[i as usize];
             // The fast tier scores every `stride`-th step and the last; the faithful one, all.
             if i % stride == 0 || i + 1 == num_steps {
                 let Some((cx, cy)) = costmap.world_to_map(x, y) else {
@@ -592,9 +596,7 @@ impl TrajectoryPlanner {
             traj.points.push([x, y, th]);
             vx = ramp(vx_samp, vx, acc_x, dt);
             vy = ramp(0.0, vy, acc_y, dt);
-            vth = ramp(vth_samp, vth, acc_th, dt);
             advance(&mut x, &mut y, th, (sin_th, cos_th), vx, vy, dt);
-            th += vth * dt;
         }
         if valid {
             traj.cost = pdist * path_dist + gdist * goal_dist + odist * occ;
@@ -702,6 +704,53 @@ impl Candidates for BoundedSearch<'_> {
 
     fn keep(&mut self) {
         self.best.clone_from(&self.tp.scratch);
+    }
+}
+
+/// The heading sequences of one planning cycle's rollouts, with their sines and cosines.
+///
+/// A rollout's heading at step i comes from the start heading and angular velocity, vth_samp,
+/// acc_lim_theta and dt = sim_time / num_steps alone: the same arithmetic in the same order as
+/// `generateTrajectory`'s, done once per (vth_samp, num_steps) instead of once per rollout (and
+/// again for the bounds pass). The table is emptied whenever the start or the config changes.
+#[derive(Clone, Debug, Default)]
+struct Headings {
+    /// Start heading, start angular velocity, sim_time, acc_lim_theta (bit patterns).
+    basis: [u64; 4],
+    index: std::collections::HashMap<(u64, i64), (usize, usize)>,
+    /// `[θ, sin θ, cos θ]` per step, sequences end to end.
+    values: Vec<[f64; 3]>,
+    /// The range of the sequence last asked for.
+    last: (usize, usize),
+}
+
+impl Headings {
+    /// The `num_steps` headings of a rollout with angular sample `vth_samp`.
+    fn of(&mut self, c: &PlannerConfig, th0: f64, vth0: f64, vth_samp: f64, num_steps: i64, dt: f64) -> &[[f64; 3]] {
+        let basis = [th0.to_bits(), vth0.to_bits(), c.sim_time.to_bits(), c.acc_lim_theta.to_bits()];
+        if basis != self.basis || self.values.len() > 1 << 20 {
+            self.basis = basis;
+            self.index.clear();
+            self.values.clear();
+        }
+        let values = &mut self.values;
+        self.last = *self.index.entry((vth_samp.to_bits(), num_steps)).or_insert_with(|| {
+            let start = values.len();
+            let (mut th, mut vth) = (th0, vth0);
+            for _ in 0..num_steps {
+                let (sin_th, cos_th) = th.sin_cos();
+                values.push([th, sin_th, cos_th]);
+                vth = ramp(vth_samp, vth, c.acc_lim_theta, dt);
+                th += vth * dt;
+            }
+            (start, values.len())
+        });
+        self.last()
+    }
+
+    /// The sequence [`Headings::of`] returned last.
+    fn last(&self) -> &[[f64; 3]] {
+        &self.values[self.last.0..self.last.1]
     }
 }
 

@@ -62,13 +62,21 @@ pub enum Tier {
     Faithful,
     /// For training: navfn plans on the window of the global costmap that holds what the robot
     /// has seen, the robot and the goal, plus [`FAST_TIER_NAVFN_MARGIN`]
-    /// ([`crate::navfn_window`]); rollouts check the footprint at every [`FAST_TIER_ROLLOUT_STRIDE`]-th step
+    /// ([`crate::navfn_window`]), its wavefront focused toward the goal
+    /// ([`FAST_TIER_NAVFN_FOCUS`]); rollouts check the footprint at every [`FAST_TIER_ROLLOUT_STRIDE`]-th step
     /// ([`crate::trajectory::TrajectoryPlanner::collision_stride`]).
     Fast,
 }
 
 /// The fast tier's margin around what navfn must cover, m.
 pub const FAST_TIER_NAVFN_MARGIN: f64 = 1.0;
+
+/// The fast tier orders navfn's wavefront by potential plus this fraction of a free cell's cost
+/// per cell of straight-line distance to the goal ([`crate::navfn::NavFn::focus`]). 0.5 halves
+/// the cell updates (35 545 → 18 626 per propagation, `appl bench --tier fast`); 0.95 saves more
+/// (15 603) but moved Default's times on 22 % of the test worlds (θ1, 10 runs, per-world Welch
+/// p < 0.05) where 0.5 moved them on 8 % and the unfocused fast tier on 6 %.
+pub const FAST_TIER_NAVFN_FOCUS: f32 = 0.5;
 
 /// The fast tier checks the footprint at every this many rollout steps (and the last): steps
 /// are `sim_granularity` (0.017 m) apart, three to a 0.05 m cell, so the footprint's cells
@@ -239,7 +247,7 @@ impl MoveBase {
         let mut navfn = NavFn::new();
         let windowed = (cfg.tier == Tier::Fast).then(|| {
             let margin = (FAST_TIER_NAVFN_MARGIN / cfg.global_costmap.resolution).ceil() as usize;
-            crate::navfn_window::WindowedNavFn::new(margin)
+            crate::navfn_window::WindowedNavFn::new(margin, FAST_TIER_NAVFN_FOCUS)
         });
         if cfg.tier == Tier::Fast {
             local_planner.tp.collision_stride = FAST_TIER_ROLLOUT_STRIDE;

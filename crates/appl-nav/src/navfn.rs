@@ -71,6 +71,16 @@ pub struct NavFn {
     over: Vec<u32>,
     /// Extracted path in fractional cells (goal → robot), for tests and drawings.
     pub path_cells: Vec<[f32; 2]>,
+    /// The fast tier's departure (0 = off, navfn's own order): a pushed cell waits in OVER by
+    /// its potential plus `focus · COST_NEUTRAL ·` its Euclidean cell distance to the goal, so
+    /// the wavefront runs ahead toward the goal (A*-like) and stops before it has filled the
+    /// disc behind and beside the robot. The updates are navfn's own; only the order changes.
+    /// Free space costs about COST_NEUTRAL per cell, so below 1 the term stays under the
+    /// potential still to go.
+    pub focus: f32,
+    /// The focus term per cell, and the (nx, ny, goal cell, focus) it was computed for.
+    heuristic: Vec<f32>,
+    heuristic_for: Option<(usize, usize, usize, u32)>,
 }
 
 impl NavFn {
@@ -192,7 +202,7 @@ impl NavFn {
         for n in [r + 1, r - 1, r - nx, r + nx] {
             push(&mut self.cur, &mut self.pending, cost, n);
         }
-        self.propagate(cost, goal_k);
+        self.propagate(cost, robot_k, goal_k);
         // A cell is pending exactly while it sits in a buffer: clear what the early stop left.
         for &n in self.cur.iter().chain(&self.next).chain(&self.over) {
             self.pending[n as usize] = false;
@@ -213,10 +223,37 @@ impl NavFn {
         self.pot[k] = p;
     }
 
-    fn propagate(&mut self, cost: &Costs, goal_k: usize) {
+    fn propagate(&mut self, cost: &Costs, robot_k: usize, goal_k: usize) {
+        if self.focus > 0.0 {
+            self.fill_heuristic(goal_k);
+            let h = std::mem::take(&mut self.heuristic);
+            self.propagate_with::<true>(cost, &h, COST_OBS as f32 + h[robot_k], goal_k);
+            self.heuristic = h;
+        } else {
+            self.propagate_with::<false>(cost, &[], COST_OBS as f32, goal_k);
+        }
+    }
+
+    /// The focus term of [`NavFn::focus`] toward `goal_k`, computed once per map size and goal.
+    fn fill_heuristic(&mut self, goal_k: usize) {
+        let (nx, ny) = (self.nx, self.ny);
+        let key = (nx, ny, goal_k, self.focus.to_bits());
+        if self.heuristic_for == Some(key) {
+            return;
+        }
+        let (gx, gy) = ((goal_k % nx) as f32, (goal_k / nx) as f32);
+        let per_cell = self.focus * COST_NEUTRAL as f32;
+        self.heuristic.clear();
+        self.heuristic.extend((0..nx * ny).map(|k| per_cell * ((k % nx) as f32 - gx).hypot((k / nx) as f32 - gy)));
+        self.heuristic_for = Some(key);
+    }
+
+    /// navfn's propagation loop; with `FOCUS`, a pushed cell waits in OVER when its potential
+    /// plus `h` reaches the threshold (which then starts at the robot's heuristic).
+    fn propagate_with<const FOCUS: bool>(&mut self, cost: &Costs, h: &[f32], start: f32, goal_k: usize) {
         let (nx, ny) = (self.nx, self.ny);
         let cycles = (nx * ny / 20).max(nx + ny);
-        let mut threshold = COST_OBS as f32;
+        let mut threshold = start;
         for _ in 0..cycles {
             if self.cur.is_empty() && self.next.is_empty() {
                 break;
@@ -232,11 +269,12 @@ impl NavFn {
                 next: &mut self.next,
                 over: &mut self.over,
                 cost: cost.costarr,
+                h,
                 nx,
                 written: &mut self.pot_written,
             };
             for &n in &cur {
-                wave.update_cell(n as usize, threshold);
+                wave.update_cell::<FOCUS>(n as usize, threshold);
             }
             self.cur = cur;
             self.cur.clear();
@@ -436,13 +474,15 @@ struct Wave<'a> {
     next: &'a mut Vec<u32>,
     over: &'a mut Vec<u32>,
     cost: &'a [u8],
+    /// The focus heuristic per cell (empty unless focused).
+    h: &'a [f32],
     nx: usize,
     written: &'a mut (usize, usize),
 }
 
 impl Wave<'_> {
     #[inline(always)]
-    fn update_cell(&mut self, n: usize, threshold: f32) {
+    fn update_cell<const FOCUS: bool>(&mut self, n: usize, threshold: f32) {
         let nx = self.nx;
         let len = self.pot.len();
         assert!(self.cost.len() == len && self.pending.len() == len);
@@ -479,7 +519,8 @@ impl Wave<'_> {
         if pot < *old {
             *old = pot;
             widen(self.written, n);
-            let target = if pot < threshold { &mut *self.next } else { &mut *self.over };
+            let key = if FOCUS { pot + self.h[n] } else { pot };
+            let target = if key < threshold { &mut *self.next } else { &mut *self.over };
             // Branch-free pushes (which neighbours qualify is unpredictable): write the slot
             // past the end, keep it only when the neighbour qualifies. The buffers always have
             // room for one more than PRIORITY_BUF_SIZE, and never grow past it.

@@ -26,9 +26,12 @@ pub struct WindowedNavFn {
 }
 
 impl WindowedNavFn {
-    /// A planner keeping `margin_cells` around what it must cover.
-    pub fn new(margin_cells: usize) -> Self {
-        WindowedNavFn { navfn: NavFn::new(), margin: margin_cells, known: None, window: [0; 4], crop: None }
+    /// A planner keeping `margin_cells` around what it must cover, with navfn's wavefront
+    /// focused toward the goal by `focus` ([`NavFn::focus`]; 0 keeps navfn's order).
+    pub fn new(margin_cells: usize, focus: f32) -> Self {
+        let mut navfn = NavFn::new();
+        navfn.focus = focus;
+        WindowedNavFn { navfn, margin: margin_cells, known: None, window: [0; 4], crop: None }
     }
 
     pub fn stats(&self) -> NavFnStats {
@@ -134,6 +137,7 @@ fn copy_window(master: &Costmap2D, crop: &mut Costmap2D, window: [usize; 4], par
 mod tests {
     use super::*;
     use crate::costmap::LETHAL;
+    use crate::move_base::FAST_TIER_NAVFN_FOCUS;
 
     /// The Jackal's global map size with a few obstacle discs near the way from (0, 0) to (10, 0).
     fn cluttered() -> Costmap2D {
@@ -165,7 +169,7 @@ mod tests {
     fn windowed_plans_follow_the_full_plans_with_a_fraction_of_the_work() {
         let goal = [10.0, 0.0, 0.0];
         let mut full = NavFn::new();
-        let mut windowed = WindowedNavFn::new(20);
+        let mut windowed = WindowedNavFn::new(20, 0.0);
         let (mut map_a, mut map_b) = (cluttered(), cluttered());
         for robot in [[0.0, 0.0], [1.0, 0.05], [2.5, -0.2], [5.8, 0.1]] {
             let a = full.make_plan(&mut map_a, None, robot, goal).unwrap();
@@ -182,9 +186,34 @@ mod tests {
     }
 
     #[test]
+    fn focused_plans_take_the_same_corridors_with_fewer_updates() {
+        let goal = [10.0, 0.0, 0.0];
+        let mut plain = WindowedNavFn::new(20, 0.0);
+        let mut focused = WindowedNavFn::new(20, FAST_TIER_NAVFN_FOCUS);
+        let (mut map_a, mut map_b) = (cluttered(), cluttered());
+        for robot in [[0.0, 0.0], [1.0, 0.05], [2.5, -0.2], [5.8, 0.1]] {
+            let a = plain.make_plan(&mut map_a, None, robot, goal).unwrap();
+            let b = focused.make_plan(&mut map_b, None, robot, goal).unwrap();
+            assert!(!crate::plan_switch::plans_enclose_obstacle(&map_a, &a, &b), "robot {robot:?}");
+            let (ab, ba) = (farthest(&a, &b), farthest(&b, &a));
+            assert!(ab < 0.3 && ba < 0.3, "robot {robot:?}: {ab} m, {ba} m apart");
+        }
+        let (a, b) = (plain.stats().cell_updates, focused.stats().cell_updates);
+        assert!(b * 10 < a * 9, "focused {b} vs plain {a} cell updates"); // 79 616 vs 97 319
+        // Off, the order is navfn's: the same potentials as an unfocused planner.
+        let mut off = WindowedNavFn::new(20, 0.0);
+        let mut map_c = cluttered();
+        off.make_plan(&mut map_c, None, [1.0, 0.05], goal).unwrap();
+        let mut again = WindowedNavFn::new(20, 0.0);
+        let mut map_d = cluttered();
+        again.make_plan(&mut map_d, None, [1.0, 0.05], goal).unwrap();
+        assert_eq!(off.stats(), again.stats());
+    }
+
+    #[test]
     fn an_obstacle_seen_outside_the_window_grows_it_and_is_avoided() {
         let mut map = Costmap2D::new(800, 800, 0.05, [-20.0, -20.0], FREE);
-        let mut nf = WindowedNavFn::new(20);
+        let mut nf = WindowedNavFn::new(20, 0.0);
         let goal = [10.0, 0.0, 0.0];
         let first = nf.make_plan(&mut map, None, [0.0, 0.0], goal).unwrap();
         assert!(first.iter().all(|p| p[1].abs() < 0.1), "straight on an empty map");

@@ -64,7 +64,8 @@ pub struct StackArgs {
     #[arg(long)]
     pub nav_config: Option<PathBuf>,
     /// Navigation tier: `faithful` (exact to ROS, the default) or `fast` (for training: navfn on
-    /// the window of what the robot has seen plus 1 m, rollouts scored every second step; judged
+    /// the window of what the robot has seen plus 1 m, its wavefront focused toward the goal,
+    /// rollouts scored every second step; judged
     /// to drive the same by `appl fidelity`; README "Two tiers"). Overrides `tier` in
     /// `--nav-config`.
     #[arg(long, value_enum)]

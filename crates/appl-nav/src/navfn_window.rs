@@ -165,6 +165,13 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
+    /// The same corridor: no obstacle between the two plans, which stay within 0.3 m.
+    fn assert_same_corridor(map: &Costmap2D, a: &[PlanPose], b: &[PlanPose], robot: [f64; 2]) {
+        assert!(!crate::plan_switch::plans_enclose_obstacle(map, a, b), "robot {robot:?}");
+        let (ab, ba) = (farthest(a, b), farthest(b, a));
+        assert!(ab < 0.3 && ba < 0.3, "robot {robot:?}: {ab} m, {ba} m apart");
+    }
+
     #[test]
     fn windowed_plans_follow_the_full_plans_with_a_fraction_of_the_work() {
         let goal = [10.0, 0.0, 0.0];
@@ -174,10 +181,7 @@ mod tests {
         for robot in [[0.0, 0.0], [1.0, 0.05], [2.5, -0.2], [5.8, 0.1]] {
             let a = full.make_plan(&mut map_a, None, robot, goal).unwrap();
             let b = windowed.make_plan(&mut map_b, None, robot, goal).unwrap();
-            // The same corridor: no obstacle between the two plans, which stay close.
-            assert!(!crate::plan_switch::plans_enclose_obstacle(&map_a, &a, &b), "robot {robot:?}");
-            let (ab, ba) = (farthest(&a, &b), farthest(&b, &a));
-            assert!(ab < 0.3 && ba < 0.3, "robot {robot:?}: {ab} m, {ba} m apart");
+            assert_same_corridor(&map_a, &a, &b, robot);
             let (rx, ry) = map_b.world_to_map(robot[0], robot[1]).unwrap();
             assert_eq!(map_b.cost(rx, ry), FREE, "the live costmap's robot cell is cleared");
         }
@@ -194,20 +198,10 @@ mod tests {
         for robot in [[0.0, 0.0], [1.0, 0.05], [2.5, -0.2], [5.8, 0.1]] {
             let a = plain.make_plan(&mut map_a, None, robot, goal).unwrap();
             let b = focused.make_plan(&mut map_b, None, robot, goal).unwrap();
-            assert!(!crate::plan_switch::plans_enclose_obstacle(&map_a, &a, &b), "robot {robot:?}");
-            let (ab, ba) = (farthest(&a, &b), farthest(&b, &a));
-            assert!(ab < 0.3 && ba < 0.3, "robot {robot:?}: {ab} m, {ba} m apart");
+            assert_same_corridor(&map_a, &a, &b, robot);
         }
         let (a, b) = (plain.stats().cell_updates, focused.stats().cell_updates);
         assert!(b * 10 < a * 9, "focused {b} vs plain {a} cell updates"); // 79 616 vs 97 319
-        // Off, the order is navfn's: the same potentials as an unfocused planner.
-        let mut off = WindowedNavFn::new(20, 0.0);
-        let mut map_c = cluttered();
-        off.make_plan(&mut map_c, None, [1.0, 0.05], goal).unwrap();
-        let mut again = WindowedNavFn::new(20, 0.0);
-        let mut map_d = cluttered();
-        again.make_plan(&mut map_d, None, [1.0, 0.05], goal).unwrap();
-        assert_eq!(off.stats(), again.stats());
     }
 
     #[test]

@@ -559,7 +559,6 @@ impl TrajectoryPlanner {
         // The headings (and their sines and cosines) depend on the sample only through vth_samp
         // and num_steps, so rollouts that share them, and the bounds pass, share one integration.
         self.headings.of(c, pose[2], vel.th, vth_samp, num_steps, dt);
-        let c = &self.cfg;
         let [mut x, mut y, _] = pose;
         let (mut vx, mut vy) = (vel.x, vel.y);
         let (mut path_dist, mut goal_dist, mut occ) = (0.0f64, 0.0f64, 0.0f64);
